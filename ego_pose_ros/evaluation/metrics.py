@@ -1,0 +1,153 @@
+"""Pose metrics (DESIGN.md section 2), over whole takes and per action.
+
+Conventions: an estimate (no hat) is compared with the ground truth (hat); T frames at
+``fps``; joint angles are the humanoid's non-root hinge angles in radians (each ball joint is
+three hinges, so these are its Euler angles in the body's hinge order). The functions take
+plain arrays; :func:`evaluate_motion` computes them all from two qpos sequences.
+
+- E_root  = 1/T sum_t || I - M_t M_hat_t^-1 ||_F, M the 4x4 root transform.
+- E_joint = 1/T sum_t || p_t - p_hat_t ||_2 over the joint-angle vector (rad).
+- E_vel   = mean over the T-1 forward differences of || v_t - v_hat_t ||_2 (rad/s).
+- A_accel = mean over all elements of |a| for the estimate's second differences (rad/s^2):
+  the mean over elements, as the EgoPose code that produced the seed's baselines takes it,
+  not the L1 norm the seed's text writes.
+- E_mpjpe = mean over t and the 15 MPJPE joints of || J_t - J_hat_t ||_2, world frame, mm.
+- foot skating: mean horizontal motion (mm/frame) of a foot over the frame pairs where it is
+  in contact (sole below CONTACT_HEIGHT_M in both frames).
+- ground penetration: mean over frames of how far the lowest sole point is below the floor
+  (mm; 0 for a frame above it).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ego_pose_ros.humanoid import spec
+from ego_pose_ros.humanoid.kinematics import forward_kinematics
+from ego_pose_ros.humanoid.layout import JointLayout
+
+CONTACT_HEIGHT_M = 0.03
+METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "foot_skate_mm",
+               "penetration_mm")
+
+
+def _same_length(name: str, a: np.ndarray, b: np.ndarray) -> None:
+    if a.shape != b.shape:
+        raise ValueError(f"{name}: estimate and ground truth differ in shape: "
+                         f"{a.shape} vs {b.shape}")
+    if a.shape[0] == 0:
+        raise ValueError(f"{name}: expected at least one frame, found none")
+
+
+def root_transforms(root_pos: np.ndarray, root_quat_wxyz: np.ndarray) -> np.ndarray:
+    """(T, 4, 4) homogeneous root transforms from positions and MuJoCo (w x y z) quaternions."""
+    root_pos = np.asarray(root_pos, float)
+    q = np.asarray(root_quat_wxyz, float)
+    M = np.tile(np.eye(4), (len(root_pos), 1, 1))
+    M[:, :3, :3] = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+    M[:, :3, 3] = root_pos
+    return M
+
+
+def e_root(M: np.ndarray, M_hat: np.ndarray) -> float:
+    _same_length("E_root", M, M_hat)
+    diff = np.eye(4) - M @ np.linalg.inv(M_hat)
+    return float(np.linalg.norm(diff, ord="fro", axis=(1, 2)).mean())
+
+
+def e_joint(p: np.ndarray, p_hat: np.ndarray) -> float:
+    _same_length("E_joint", p, p_hat)
+    return float(np.linalg.norm(p - p_hat, axis=1).mean())
+
+
+def e_vel(p: np.ndarray, p_hat: np.ndarray, dt: float) -> float:
+    _same_length("E_vel", p, p_hat)
+    if len(p) < 2:
+        return 0.0
+    v, v_hat = np.diff(p, axis=0) / dt, np.diff(p_hat, axis=0) / dt
+    return float(np.linalg.norm(v - v_hat, axis=1).mean())
+
+
+def a_accel(p: np.ndarray, dt: float) -> float:
+    if len(p) < 3:
+        return 0.0
+    return float(np.abs(np.diff(p, n=2, axis=0) / dt**2).mean())
+
+
+def e_mpjpe_mm(J: np.ndarray, J_hat: np.ndarray) -> float:
+    _same_length("E_mpjpe", J, J_hat)
+    return float(np.linalg.norm(J - J_hat, axis=-1).mean() * 1000.0)
+
+
+def foot_skate_mm(feet: np.ndarray, contact_height: float = CONTACT_HEIGHT_M) -> float:
+    """feet: (T, F, 3), each foot's horizontal position and its sole height in z."""
+    if len(feet) < 2:
+        return 0.0
+    low = feet[..., 2] < contact_height
+    contact = low[1:] & low[:-1]  # (T-1, F)
+    if not contact.any():
+        return 0.0
+    slide = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1)
+    return float(slide[contact].mean() * 1000.0)
+
+
+def penetration_mm(points: np.ndarray) -> float:
+    """points: (T, P, 3) points that should stay above the floor z = 0."""
+    depth = np.maximum(0.0, -points[..., 2].min(axis=1))
+    return float(depth.mean() * 1000.0)
+
+
+def foot_points(layout: JointLayout, site_pos: np.ndarray) -> np.ndarray:
+    """(T, 2, 3) per foot: the mean horizontal position of its sole sites and their lowest z."""
+    feet = []
+    sites = list(layout.foot_site_ids)
+    for k in range(len(spec.FOOT_SITES)):
+        pts = site_pos[:, sites[2 * k:2 * k + 2]]
+        feet.append(np.concatenate([pts[..., :2].mean(axis=1), pts[..., 2].min(axis=1,
+                                                                                keepdims=True)],
+                                   axis=1))
+    return np.stack(feet, axis=1)
+
+
+def evaluate_motion(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray,
+                    qpos_hat: np.ndarray, fps: float) -> dict[str, float]:
+    """Every metric of an estimated qpos sequence against the ground truth (both (T, nq))."""
+    qpos, qpos_hat = layout.check_qpos(qpos), layout.check_qpos(qpos_hat)
+    _same_length("qpos", qpos, qpos_hat)
+    dt = 1.0 / fps
+    est, gt = forward_kinematics(model, qpos), forward_kinematics(model, qpos_hat)
+    p, p_hat = layout.joint_angles(qpos), layout.joint_angles(qpos_hat)
+    M = root_transforms(layout.root_pos(qpos), layout.root_quat(qpos))
+    M_hat = root_transforms(layout.root_pos(qpos_hat), layout.root_quat(qpos_hat))
+    return {
+        "E_root": e_root(M, M_hat),
+        "E_joint": e_joint(p, p_hat),
+        "E_vel": e_vel(p, p_hat, dt),
+        "A_accel": a_accel(p, dt),
+        "E_mpjpe": e_mpjpe_mm(est.body_pos[:, layout.mpjpe_ids], gt.body_pos[:, layout.mpjpe_ids]),
+        "foot_skate_mm": foot_skate_mm(foot_points(layout, est.site_pos)),
+        "penetration_mm": penetration_mm(est.site_pos[:, layout.foot_site_ids]),
+    }
+
+
+def aggregate(per_take: list[tuple[str, dict[str, float]]]) -> dict[str, dict[str, float]]:
+    """Mean over takes per action, and ``overall`` as the mean over all takes.
+
+    per_take: (action, metrics) pairs; every metrics dict must have the same keys.
+    """
+    if not per_take:
+        raise ValueError("aggregate: expected at least one take, found none")
+    keys = list(per_take[0][1])
+    groups: dict[str, list[dict[str, float]]] = defaultdict(list)
+    for action, metrics in per_take:
+        if list(metrics) != keys:
+            raise ValueError(f"aggregate: take of action {action!r} has keys {list(metrics)}, "
+                             f"expected {keys}")
+        groups[action].append(metrics)
+        groups["overall"].append(metrics)
+    return {action: {k: float(np.mean([m[k] for m in takes])) for k in keys} | {
+        "takes": len(takes)} for action, takes in groups.items()}

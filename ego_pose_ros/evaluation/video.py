@@ -1,0 +1,55 @@
+"""Off-screen videos of humanoid motion (MuJoCo's Renderer, H.264 through imageio-ffmpeg).
+
+Set MUJOCO_GL=egl before mujoco is imported for head-less rendering (the CLI does).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import imageio_ffmpeg
+import mujoco
+import numpy as np
+
+
+def render_frames(model: mujoco.MjModel, qpos: np.ndarray, camera: str = "third_person",
+                  width: int = 320, height: int = 240):
+    """Yield one (height, width, 3) uint8 image per row of ``qpos``."""
+    data = mujoco.MjData(model)
+    with mujoco.Renderer(model, height=height, width=width) as renderer:
+        for q in np.atleast_2d(qpos):
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=camera)
+            yield renderer.render()
+
+
+def write_video(path: str | Path, frames, fps: float, size: tuple[int, int]) -> int:
+    """Write frames (an iterable of HxWx3 uint8) as H.264 mp4, atomically; returns the count."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.mp4")
+    os.close(fd)
+    count = 0
+    try:
+        writer = imageio_ffmpeg.write_frames(tmp, size, fps=fps, codec="libx264",
+                                             pix_fmt_out="yuv420p", macro_block_size=16,
+                                             output_params=["-loglevel", "error"])
+        writer.send(None)
+        for frame in frames:
+            writer.send(np.ascontiguousarray(frame))
+            count += 1
+        writer.close()
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return count
+
+
+def render_motion(path: str | Path, model: mujoco.MjModel, qpos: np.ndarray, fps: float,
+                  width: int = 320, height: int = 240, camera: str = "third_person") -> int:
+    return write_video(path, render_frames(model, qpos, camera, width, height), fps,
+                       (width, height))

@@ -1,0 +1,1 @@
+"""The humanoid body: MJCF built from the CMU skeleton, its joint layout and kinematics."""

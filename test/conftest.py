@@ -1,0 +1,32 @@
+"""Shared fixtures: the humanoid model and the shipped CMU clips (retargeted once per run)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest  # noqa: E402
+
+from ego_pose_ros.humanoid.layout import JointLayout  # noqa: E402
+from ego_pose_ros.humanoid.model import cmu_dir, load_model  # noqa: E402
+
+CLIPS = sorted(cmu_dir().glob("*.bvh"))
+
+
+@pytest.fixture(scope="session")
+def model():
+    return load_model()
+
+
+@pytest.fixture(scope="session")
+def layout(model):
+    return JointLayout.from_model(model)
+
+
+@pytest.fixture(scope="session")
+def retargeted(model):
+    """Every shipped clip retargeted with the default config, by file stem."""
+    from ego_pose_ros.motion.retarget import load_motion
+
+    return {p.stem: load_motion(p, model) for p in CLIPS}
