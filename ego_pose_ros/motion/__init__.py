@@ -1,0 +1,1 @@
+"""Motion from mocap: BVH reading, validation, retargeting and resampling; the Motion type."""

@@ -164,8 +164,8 @@ def retarget_clip(clip: BvhClip, model: mujoco.MjModel | None = None,
     pose_jumps, flips = validate.pose_jumps_and_flips(clip, kept_joints[1:],
                                                      config.max_joint_speed_deg_s)
     pose_jumps = [d for d in pose_jumps if d.frames[0] >= first]
-    pose_jumps = validate.label_blend_from_rest(pose_jumps, first, clip.fps,
-                                                config.max_joint_speed_deg_s)
+    pose_jumps = validate.merge_pose_jumps(validate.label_blend_from_rest(
+        pose_jumps, first, clip.fps, config.max_joint_speed_deg_s))
     segments = validate.continuous_segments(clip.num_frames, first, jumps + pose_jumps, clip.fps)
     if not segments:
         raise ValueError(f"{clip.path}: no continuous segment of at least "
@@ -272,9 +272,9 @@ def _floor_tilt(root_pos: np.ndarray, sole_z: np.ndarray, fps: float,
         tilt = tilt.inv()
     slope = abs(slope)
     defect = Defect("tilted_floor", (),
-                    f"the feet's contact height climbs {slope * 100:.1f} cm per metre walked: "
-                    f"the capture's vertical axis is off by {np.degrees(abs(angle)):.2f} deg "
-                    "along the walk",
+                    f"the feet's contact height climbs {slope * 100:.1f} cm per metre walked, "
+                    f"a {np.degrees(abs(angle)):.2f} deg tilt along the walk (the capture's "
+                    "vertical axis was off, or the floor slopes)",
                     "levelled: the clip is rotated so that the floor it walks on is horizontal")
     return tilt, defect
 

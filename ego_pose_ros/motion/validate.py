@@ -16,7 +16,7 @@ from ego_pose_ros.motion.motion import Defect
 
 MAX_ROOT_SPEED_M_S = 10.0  # faster than a sprint: a capture glitch
 MAX_JOINT_SPEED_DEG_S = 1500.0  # about three times the peak joint speed of walking
-EULER_FLIP_DEG = 90.0  # a channel that jumps this much in one frame ...
+EULER_FLIP_DEG = 30.0  # a channel that jumps this much in one frame ...
 EULER_FLIP_GEODESIC_DEG = 10.0  # ... while the rotation itself barely changes
 REST_POSE_MAX_DEG = 5.0  # frame 0 counts as the added T-pose if no angle exceeds this
 SKELETON_TOLERANCE_M = 0.001
@@ -121,3 +121,26 @@ def label_blend_from_rest(jumps: list[Defect], first: int, fps: float,
                    f"{max_speed_deg_s:g} deg/s: an interpolation from the rest pose, "
                    "not motion", "")
     return [blend] + [d for d in jumps if d.frames[1] > window]
+
+
+def merge_pose_jumps(jumps: list[Defect]) -> list[Defect]:
+    """One ``pose_jump`` defect per glitch: jumps in overlapping or adjacent frames, whichever
+    joints they hit, become one record naming the joints and the largest turn."""
+    other = [d for d in jumps if d.kind != "pose_jump"]
+    pose = sorted((d for d in jumps if d.kind == "pose_jump"), key=lambda d: d.frames)
+    groups: list[list[Defect]] = []
+    for d in pose:
+        if groups and d.frames[0] <= max(g.frames[1] for g in groups[-1]):
+            groups[-1].append(d)
+        else:
+            groups.append([d])
+    merged = []
+    for g in groups:
+        first, last = min(d.frames[0] for d in g), max(d.frames[1] for d in g)
+        joints = sorted({d.detail.split()[1] for d in g})
+        worst = max(float(d.detail.split(" turns ")[1].split()[0]) for d in g)
+        limit = g[0].detail.split("(limit ")[1]
+        merged.append(Defect("pose_jump", (first, last),
+                             f"frames {first}..{last}: {', '.join(joints)} turn up to "
+                             f"{worst:.0f} deg in one frame (limit {limit}", ""))
+    return other + merged

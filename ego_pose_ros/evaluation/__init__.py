@@ -1,0 +1,1 @@
+"""Metrics over takes and per action, and videos."""

@@ -1,0 +1,111 @@
+"""Metrics against hand-computed values on tiny sequences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from ego_pose_ros.evaluation import metrics as M
+
+DT = 1.0 / 30.0
+
+
+def transforms(rotvecs, translations):
+    q = Rotation.from_rotvec(rotvecs).as_quat()  # x y z w
+    return M.root_transforms(np.asarray(translations, float), q[:, [3, 0, 1, 2]])
+
+
+def test_identical_sequences_score_zero():
+    rng = np.random.default_rng(1)
+    p = rng.normal(size=(20, 54))
+    T = transforms(rng.normal(size=(20, 3)), rng.normal(size=(20, 3)))
+    J = rng.normal(size=(20, 15, 3))
+    assert M.e_root(T, T) == pytest.approx(0.0, abs=1e-12)
+    assert M.e_joint(p, p) == 0.0 and M.e_vel(p, p, DT) == 0.0
+    assert M.e_mpjpe_mm(J, J) == 0.0
+
+
+def test_known_root_rotation_and_translation():
+    gt = transforms(np.zeros((4, 3)), np.zeros((4, 3)))
+    turned = transforms(np.tile([0.0, 0.0, np.pi / 2], (4, 1)), np.zeros((4, 3)))
+    # || I - Rz(90 deg) ||_F = 2 sqrt(1 - cos 90) = 2
+    assert M.e_root(turned, gt) == pytest.approx(2.0)
+    shifted = transforms(np.zeros((4, 3)), np.tile([0.3, 0.0, 0.4], (4, 1)))
+    assert M.e_root(shifted, gt) == pytest.approx(0.5)  # the translation's length
+
+
+def test_joint_angle_and_velocity_errors():
+    gt = np.zeros((10, 8))
+    est = gt.copy()
+    est[:, :4] = 0.1  # four joints off by 0.1 rad: ||.|| = sqrt(4 * 0.01) = 0.2
+    assert M.e_joint(est, gt) == pytest.approx(0.2)
+    assert M.e_vel(est, gt, DT) == pytest.approx(0.0)
+    moving = gt.copy()
+    moving[:, 2] = np.arange(10) * DT * 1.5  # 1.5 rad/s on one joint
+    assert M.e_vel(moving, gt, DT) == pytest.approx(1.5)
+
+
+def test_constant_velocity_has_no_acceleration_and_parabola_has_known_one():
+    t = np.arange(12) * DT
+    p = np.zeros((12, 5))
+    p[:, 0] = 3.0 * t
+    assert M.a_accel(p, DT) == pytest.approx(0.0, abs=1e-9)
+    p[:, 1] = 0.5 * 2.0 * t**2  # a = 2 rad/s^2 on one of 5 joints: mean over elements 0.4
+    assert M.a_accel(p, DT) == pytest.approx(0.4)
+
+
+def test_mpjpe_in_millimetres():
+    J = np.zeros((5, 15, 3))
+    assert M.e_mpjpe_mm(J + [0.0, 0.01, 0.0], J) == pytest.approx(10.0)
+
+
+def test_foot_sliding_one_centimetre_per_frame_on_the_ground_skates_10mm():
+    T = 6
+    feet = np.zeros((T, 2, 3))
+    feet[:, 0, 0] = 0.01 * np.arange(T)  # planted foot slides 1 cm / frame
+    feet[:, 1, 2] = 0.2  # the other foot swings in the air, fast
+    feet[:, 1, 0] = 0.3 * np.arange(T)
+    assert M.foot_skate_mm(feet) == pytest.approx(10.0)
+    feet[:, 0, 0] = 0.0  # planted and still
+    assert M.foot_skate_mm(feet) == pytest.approx(0.0)
+
+
+def test_penetration_depth():
+    pts = np.zeros((4, 2, 3))
+    pts[:2, 0, 2] = -0.005  # two of four frames 5 mm under
+    assert M.penetration_mm(pts) == pytest.approx(2.5)
+    assert M.penetration_mm(pts + [0, 0, 0.1]) == 0.0
+
+
+def test_shape_mismatch_is_a_clear_error():
+    with pytest.raises(ValueError, match="differ in shape"):
+        M.e_joint(np.zeros((3, 4)), np.zeros((4, 4)))
+    with pytest.raises(ValueError, match="at least one frame"):
+        M.e_mpjpe_mm(np.zeros((0, 15, 3)), np.zeros((0, 15, 3)))
+
+
+def test_aggregate_means_per_action_and_overall():
+    takes = [("sit", {"E_root": 1.0}), ("sit", {"E_root": 3.0}), ("push", {"E_root": 5.0})]
+    out = M.aggregate(takes)
+    assert out["sit"] == {"E_root": 2.0, "takes": 2}
+    assert out["push"]["E_root"] == 5.0
+    assert out["overall"]["E_root"] == pytest.approx(3.0) and out["overall"]["takes"] == 3
+    with pytest.raises(ValueError, match="has keys"):
+        M.aggregate([("sit", {"E_root": 1.0}), ("push", {"E_joint": 1.0})])
+
+
+def test_evaluate_motion_on_the_humanoid(model, layout, retargeted):
+    gt = retargeted["07_01"].motion.qpos
+    same = M.evaluate_motion(model, layout, gt, gt, 30.0)
+    assert same["E_root"] == pytest.approx(0.0, abs=1e-9)
+    assert same["E_joint"] == 0.0 and same["E_mpjpe"] == 0.0 and same["E_vel"] == 0.0
+    assert same["A_accel"] > 0.0  # a real walk accelerates its joints
+    assert set(same) == set(M.METRIC_KEYS)
+    lifted = gt.copy()
+    lifted[:, layout.root_qpos + 2] += 0.02  # the whole body 2 cm higher
+    out = M.evaluate_motion(model, layout, lifted, gt, 30.0)
+    assert out["E_mpjpe"] == pytest.approx(20.0)
+    assert out["E_root"] == pytest.approx(0.02)
+    assert out["E_joint"] == 0.0
+    assert out["penetration_mm"] <= same["penetration_mm"]
