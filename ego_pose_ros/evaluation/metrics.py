@@ -12,8 +12,8 @@ plain arrays; :func:`evaluate_motion` computes them all from two qpos sequences.
   the mean over elements, as the EgoPose code that produced the seed's baselines takes it,
   not the L1 norm the seed's text writes.
 - E_mpjpe = mean over t and the 15 MPJPE joints of || J_t - J_hat_t ||_2, world frame, mm.
-- foot skating: mean horizontal motion (mm/frame) of a foot over the frame pairs where it is
-  in contact (sole below CONTACT_HEIGHT_M in both frames).
+- foot skating: mean horizontal motion (mm/frame) of a sole point (heel or toe) over the
+  frame pairs where it is in contact (below CONTACT_HEIGHT_M in both frames).
 - ground penetration: mean over frames of how far the lowest sole point is below the floor
   (mm; 0 for a frame above it).
 """
@@ -30,7 +30,7 @@ from ego_pose_ros.humanoid import spec
 from ego_pose_ros.humanoid.kinematics import forward_kinematics
 from ego_pose_ros.humanoid.layout import JointLayout
 
-CONTACT_HEIGHT_M = 0.03
+CONTACT_HEIGHT_M = 0.02
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "foot_skate_mm",
                "penetration_mm")
 
@@ -84,7 +84,7 @@ def e_mpjpe_mm(J: np.ndarray, J_hat: np.ndarray) -> float:
 
 
 def foot_skate_mm(feet: np.ndarray, contact_height: float = CONTACT_HEIGHT_M) -> float:
-    """feet: (T, F, 3), each foot's horizontal position and its sole height in z."""
+    """feet: (T, P, 3) sole points (or feet): horizontal position, and height in z."""
     if len(feet) < 2:
         return 0.0
     low = feet[..., 2] < contact_height
@@ -102,15 +102,9 @@ def penetration_mm(points: np.ndarray) -> float:
 
 
 def foot_points(layout: JointLayout, site_pos: np.ndarray) -> np.ndarray:
-    """(T, 2, 3) per foot: the mean horizontal position of its sole sites and their lowest z."""
-    feet = []
-    sites = list(layout.foot_site_ids)
-    for k in range(len(spec.FOOT_SITES)):
-        pts = site_pos[:, sites[2 * k:2 * k + 2]]
-        feet.append(np.concatenate([pts[..., :2].mean(axis=1), pts[..., 2].min(axis=1,
-                                                                                keepdims=True)],
-                                   axis=1))
-    return np.stack(feet, axis=1)
+    """(T, P, 3) world positions of the sole points (heel and toe of each foot): each point
+    counts as in contact, and can skate, on its own."""
+    return site_pos[:, layout.foot_site_ids]
 
 
 def evaluate_motion(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray,

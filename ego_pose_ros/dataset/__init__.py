@@ -1,0 +1,1 @@
+"""Synthesis of takes, VIO noise, recordings, splits, and reading them back."""

@@ -1,0 +1,1 @@
+"""The only place that knows ROS message types: message <-> numpy conversion, recordings."""

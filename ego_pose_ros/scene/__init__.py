@@ -1,0 +1,1 @@
+"""Objects (chair, table, box, obstacles), scene assembly and head-camera rendering."""
