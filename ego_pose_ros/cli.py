@@ -88,6 +88,67 @@ def _build_humanoid(args: argparse.Namespace) -> int:
     return 0
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 160x120, found "
+                                         f"{text!r}") from None
+    return w, h
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dataset.generate import GenerateConfig, GenerateError, generate
+
+    config = GenerateConfig(
+        bvh_dir=args.bvh_dir, out=args.out, takes=args.takes, seed=args.seed,
+        actions=tuple(a for a in args.actions.split(",") if a), workers=args.workers,
+        width=args.size[0], height=args.size[1], compressed=not args.raw_images,
+        vio_noise=not args.no_vio_noise)
+    try:
+        manifest = generate(config, progress=not args.quiet)
+    except GenerateError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    takes = manifest["takes"]
+    seconds = sum(t["seconds"] for t in takes)
+    size = sum(t["bytes"] for t in takes)
+    fps = [t["render_fps"] for t in takes]
+    print(f"{len(takes)} takes in {args.out}: {size / 1e6:.1f} MB, "
+          f"{seconds / len(takes):.1f} s per take of work, "
+          f"render {sum(fps) / len(fps):.0f} frames/s")
+    return 0
+
+
+def _inspect_recording(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dataset.inspect import inspect_recording
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        frames = [int(f) for f in args.frames.split(",") if f] if args.frames else []
+    except ValueError:
+        print(f"error: --frames expects comma-separated frame numbers, found {args.frames!r}",
+              file=sys.stderr)
+        return 2
+    try:
+        report = inspect_recording(args.recording, frames, args.png_dir)
+    except RecordingError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"{report['path']}: {report['frames']} frames, action {report['action']}, "
+          f"subject {report['subject']}, objects {', '.join(report['objects']) or 'none'}")
+    for topic, t in report["topics"].items():
+        print(f"  {topic:36s} {t['count']:6d}  {t['type']}")
+    print(f"  markers seen in {report['frames_with_markers']} frames: "
+          f"{report['marker_detections']}")
+    for png in report["pngs"]:
+        print(f"  wrote {png}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ego_pose",
@@ -103,6 +164,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--render", metavar="OUT.mp4", help="write an off-screen video of the clip")
     p.add_argument("--config", metavar="YAML", help="retargeting parameters (see config/)")
     p.set_defaults(func=_inspect_motion)
+
+    p = verbs.add_parser(
+        "generate", help="synthesise egocentric takes (recordings + manifest) from BVH walks",
+        description="Synthesise takes of walking, sitting, pushing and avoiding from real "
+                    "BVH walks: head-camera video, VIO and ground truth, one rosbag2 (mcap) "
+                    "recording per take, and manifest.json. Rerun with the same arguments to "
+                    "resume.")
+    p.add_argument("--bvh-dir", required=True, help="folder of BVH walks")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--takes", type=int, required=True, help="number of takes")
+    p.add_argument("--seed", type=int, required=True, help="random seed")
+    p.add_argument("--actions", default="sit,push,avoid,walk",
+                   help="comma-separated actions, cycled over the takes (default: all four)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--size", type=_size, default=(160, 120), metavar="WxH",
+                   help="camera image size (default 160x120)")
+    p.add_argument("--raw-images", action="store_true",
+                   help="write sensor_msgs/Image (rgb8) instead of JPEG CompressedImage")
+    p.add_argument("--no-vio-noise", action="store_true", help="VIO equals the true camera pose")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_generate)
+
+    p = verbs.add_parser(
+        "inspect-recording", help="list a recording's topics; save camera frames as PNG",
+        description="Read a recording (rosbag2 folder or .mcap file): topics and message "
+                    "counts, the take's description, the ArUco markers OpenCV finds in its "
+                    "camera frames; optionally write some frames as PNG.")
+    p.add_argument("recording", help="rosbag2 folder or .mcap file")
+    p.add_argument("--frames", help="comma-separated frame numbers to save, e.g. 0,60,120")
+    p.add_argument("--png-dir", help="where to write the PNGs")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_inspect_recording)
 
     p = verbs.add_parser(
         "build-humanoid", help="regenerate the humanoid MJCF from the CMU skeleton",

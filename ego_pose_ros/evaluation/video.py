@@ -42,6 +42,7 @@ def write_video(path: str | Path, frames, fps: float, size: tuple[int, int]) -> 
             writer.send(np.ascontiguousarray(frame))
             count += 1
         writer.close()
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -66,6 +66,7 @@ class Motion:
         try:
             np.savez(tmp, qpos=self.qpos, qvel=self.qvel, source_frames=self.source_frames,
                      meta=np.array(json.dumps(meta)))
+            os.chmod(tmp, 0o644)
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):

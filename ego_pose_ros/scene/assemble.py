@@ -66,6 +66,15 @@ def build_scene_xml(objects: list[SceneObject]) -> tuple[str, dict[str, bytes]]:
     ET.SubElement(asset, "material", name="wall", texture="wall", texrepeat="6 2",
                   reflectance="0")
     h = WALL_HEIGHT_M / 2
+    ET.SubElement(asset, "texture", name="ceiling", type="2d", builtin="checker",
+                  rgb1="0.85 0.85 0.8", rgb2="0.7 0.72 0.75", width="256", height="256",
+                  mark="random", random="0.02", markrgb="0.3 0.3 0.3")
+    ET.SubElement(asset, "material", name="ceiling", texture="ceiling", texrepeat="10 10",
+                  reflectance="0")
+    ET.SubElement(world, "geom", name="ceiling", type="box", material="ceiling",
+                  pos=_fmt((0, 0, WALL_HEIGHT_M + 0.05)), size=_fmt((ROOM_HALF_M,
+                                                                    ROOM_HALF_M, 0.05)),
+                  contype="0", conaffinity="0")
     for name, pos, size in [
         ("wall_n", (0, ROOM_HALF_M, h), (ROOM_HALF_M, 0.05, h)),
         ("wall_s", (0, -ROOM_HALF_M, h), (ROOM_HALF_M, 0.05, h)),

@@ -23,6 +23,7 @@ from scipy.spatial.transform import Rotation
 ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
 MARKER_CELLS = 6  # 4x4 bits plus the black frame, in cells
 MARKER_BORDER_CELLS = 1  # the white quiet zone around it, in cells
+MARKER_MAX_M = 0.3  # side of the black square
 
 CHAIR_SEAT_HEIGHT = (0.42, 0.50)
 CHAIR_SEAT_WIDTH = (0.42, 0.50)
@@ -98,7 +99,7 @@ def make_chair(rng, name="chair", marker_id=1) -> SceneObject:
             parts.append(Part((sx * (d / 2 - leg), sy * (w / 2 - leg), (h - t) / 2),
                               (leg, leg, (h - t) / 2)))
     parts.append(Part((-d / 2 + t / 2, 0.0, h + back / 2), (t / 2, w / 2, back / 2)))
-    size = _r(min(0.18, w * 0.4))
+    size = _r(min(MARKER_MAX_M, 0.7 * w * MARKER_CELLS / (MARKER_CELLS + 2), 0.7 * back))
     marker_z = h + back * 0.55
     return SceneObject(name, "chair", [Part(tuple(map(_r, p.centre)), tuple(map(_r, p.half)))
                                        for p in parts], np.zeros(3), 0.0, marker_id,
@@ -115,7 +116,7 @@ def make_table(rng, name="table", marker_id=2) -> SceneObject:
         for sy in (-1, 1):
             parts.append(Part((sx * (d / 2 - leg), sy * (w / 2 - leg), (h - t) / 2),
                               (leg, leg, (h - t) / 2)))
-    size = 0.14
+    size = 0.2
     return SceneObject(name, "table", [Part(tuple(map(_r, p.centre)), tuple(map(_r, p.half)))
                                        for p in parts], np.zeros(3), 0.0, marker_id,
                        (_r(d / 2 - 0.12), _r(w / 2 - 0.15), _r(h + 0.001)), (0.0, 0.0, 1.0),
@@ -126,7 +127,7 @@ def make_box(rng, on_table: bool, name="box", marker_id=3) -> SceneObject:
     side = TABLE_BOX_SIDE if on_table else FLOOR_BOX_SIDE
     height = TABLE_BOX_HEIGHT if on_table else FLOOR_BOX_HEIGHT
     d, w, h = _u(rng, side), _u(rng, side), _u(rng, height)
-    size = _r(min(0.18, 0.7 * min(w, h)))
+    size = _r(min(MARKER_MAX_M, 0.7 * min(w, h)))
     mass = _r(rng.uniform(3.0, 8.0) if on_table else rng.uniform(8.0, 20.0))
     return SceneObject(name, "box", [Part((0.0, 0.0, _r(h / 2)), (_r(d / 2), _r(w / 2),
                                                                    _r(h / 2)))],
@@ -138,7 +139,7 @@ def make_box(rng, on_table: bool, name="box", marker_id=3) -> SceneObject:
 
 def make_obstacle(rng, index: int) -> SceneObject:
     s, h = _u(rng, OBSTACLE_SIDE), _u(rng, OBSTACLE_HEIGHT)
-    size = _r(min(0.18, 0.7 * s))
+    size = _r(min(MARKER_MAX_M, 0.7 * s))
     return SceneObject(f"obstacle_{index}", "obstacle",
                        [Part((0.0, 0.0, _r(h / 2)), (_r(s / 2), _r(s / 2), _r(h / 2)))],
                        np.zeros(3), 0.0, 10 + index, (_r(s / 2 + 0.001), 0.0, _r(min(h - 0.15,
