@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ego_pose_ros.dataset.takes import ACTIONS, FPS, Take, TakeRejected
+from ego_pose_ros.dataset.takes import ACTIONS, FPS, TAKE_FRAMES, Take, TakeRejected  # noqa: F401
 
 CROSS_SUBJECT_TEST = ("02", "05", "06")
 TEST_EVERY = 5  # within a subject, every 5th take is a test take (80/20)

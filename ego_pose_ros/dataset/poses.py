@@ -14,7 +14,7 @@ import numpy as np
 from ego_pose_ros.humanoid.layout import JointLayout
 
 IK_DAMPING = 0.05
-IK_ITERATIONS = 60
+IK_ITERATIONS = 100
 IK_TOLERANCE_M = 0.003
 
 
@@ -169,7 +169,28 @@ def pin_feet(model, data, layout: JointLayout, frames: np.ndarray, q0: np.ndarra
 ARM_JOINTS = [f"{s}_{b}_{a}" for s in "lr" for b in ("upper_arm", "forearm") for a in "xyz"]
 
 
+# Reaching: the shoulder's swing and lift and the elbow's flexion, three hinges for a 3D
+# target per arm, so the solution is unique near a start pose; no twist.
+REACH_JOINTS = [f"{s}_{j}" for s in "lr" for j in ("upper_arm_x", "upper_arm_z", "forearm_z")]
+# Arms forward at chest height, elbows bent: where reaching starts from (right side; the left
+# mirrors the x and z hinges).
+REACH_START = {"upper_arm_z": 1.3, "upper_arm_x": 0.5, "forearm_z": 0.8}
+
+
+def reach_start(layout: JointLayout, qpos: np.ndarray) -> np.ndarray:
+    values = {}
+    for side, sign in (("r", 1.0), ("l", -1.0)):
+        for name, value in REACH_START.items():
+            values[f"{side}_{name}"] = sign * value
+        values[f"{side}_upper_arm_y"] = 0.0
+        values[f"{side}_forearm_x"] = 0.0
+        values[f"{side}_forearm_y"] = 0.0
+    return set_joints(layout, qpos, values)
+
+
 def push_pose(model, data, layout: JointLayout, qpos: np.ndarray, left: np.ndarray,
               right: np.ndarray) -> np.ndarray:
-    """qpos with the arms moved so that the wrists reach ``left`` and ``right``."""
-    return solve_ik(model, data, layout, qpos, {"l_hand": left, "r_hand": right}, ARM_JOINTS)
+    """qpos with the arms moved so that the wrists reach ``left`` and ``right``, starting
+    from the arm angles in ``qpos`` (pass the previous frame's solution for continuity)."""
+    return solve_ik(model, data, layout, qpos, {"l_hand": left, "r_hand": right},
+                    REACH_JOINTS)

@@ -42,8 +42,8 @@ MAX_PENETRATION_M = 0.01
 AVOID_CLEARANCE_M = 0.6  # pelvis path to obstacle edge
 AVOID_OBSTACLES = (4, 7)
 PUSH_TIME_SCALE = 0.45
-PUSH_GAP_M = (0.52, 0.60)  # pelvis to the box's face when the hands arrive
-PUSH_LEAN_RAD = (0.25, 0.35)  # forward lean of the spine while pushing
+PUSH_GAP_M = (0.52, 0.58)  # pelvis to the box's face when the hands arrive
+PUSH_LEAN_RAD = (0.40, 0.55)  # forward lean of the spine while pushing
 SIT_BACK_CLEARANCE_M = 0.19  # backrest's inner face to the seated pelvis origin
 SIT_TURN_FRAMES, SIT_DOWN_FRAMES, SIT_STAY_FRAMES, SIT_UP_FRAMES = 36, 36, 36, 36
 
@@ -265,7 +265,7 @@ class TakeBuilder:
         f = travel / np.linalg.norm(travel)
         left_dir = np.array([-f[1], f[0]])
         box = make_box(rng, on_table=False)
-        hand_z = min(box.meta["height"] - 0.08, 1.1)
+        hand_z = min(box.meta["height"] - 0.1, 1.1)
         gap = float(rng.uniform(*PUSH_GAP_M))  # pelvis to box face, along f
         lean = float(rng.uniform(*PUSH_LEAN_RAD))
         face = traj.position[contact, :2] + gap * f
@@ -276,6 +276,8 @@ class TakeBuilder:
                                                                            "chest_y")]
         synthetic = np.zeros(T, bool)
         box_pose = np.tile(np.r_[box.position, box.quat_wxyz()], (T, 1))
+        arms = _arm_qpos(layout)
+        solved = poses.reach_start(layout, q[walk_n])[arms]
         for t in range(walk_n, T):
             advance = max(0.0, float((traj.position[t, :2] - traj.position[contact, :2]) @ f))
             face_t = face + advance * f
@@ -285,9 +287,11 @@ class TakeBuilder:
             q[t, trunk] += w * lean / 2  # lean into the push, shared by both spine joints
             targets = [np.r_[face_t - wrist_back * f + side * 0.18 * left_dir, hand_z]
                        for side in (1.0, -1.0)]
-            reached = poses.push_pose(model, data, layout, q[t], *targets)
-            arms = _arm_qpos(layout)
-            q[t, arms] = (1 - w) * q[t, arms] + w * reached[arms]
+            start = q[t].copy()
+            start[arms] = solved
+            reached = poses.push_pose(model, data, layout, start, *targets)
+            solved = reached[arms]
+            q[t, arms] = (1 - w) * q[t, arms] + w * solved
             synthetic[t] = True
         take = self._take("push", q, synthetic, [box], features, {"box": box_pose})
         take.info["contact_frame"] = contact
