@@ -17,12 +17,17 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 .PHONY: run test setup system-packages clean
 
+SAMPLES := $(wildcard bags/samples/take_*)
+
 run: setup
 	@mkdir -p out
 	$(BIN)/ego_pose inspect-motion ego_pose_ros/data/cmu/*.bvh
 	$(BIN)/ego_pose inspect-motion ego_pose_ros/data/cmu/07_12.bvh --json > out/07_12.json
 	$(BIN)/ego_pose inspect-motion ego_pose_ros/data/cmu/08_01.bvh --render out/08_01.mp4
-	@echo "wrote out/07_12.json and out/08_01.mp4"
+	@for take in $(SAMPLES); do \
+	  $(BIN)/ego_pose inspect-recording $$take --frames 0,45,90,135 --png-dir out/frames \
+	    || exit 1; done
+	@echo "wrote out/07_12.json, out/08_01.mp4 and camera frames in out/frames/"
 
 test: setup
 	$(BIN)/python -m pytest test

@@ -264,7 +264,7 @@ class TakeBuilder:
         travel = traj.position[-1, :2] - traj.position[contact, :2]
         f = travel / np.linalg.norm(travel)
         left_dir = np.array([-f[1], f[0]])
-        box = make_box(rng, on_table=False)
+        box = make_box(rng)
         hand_z = min(box.meta["height"] - 0.1, 1.1)
         gap = float(rng.uniform(*PUSH_GAP_M))  # pelvis to box face, along f
         lean = float(rng.uniform(*PUSH_LEAN_RAD))

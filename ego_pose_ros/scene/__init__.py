@@ -1,1 +1,1 @@
-"""Objects (chair, table, box, obstacles), scene assembly and head-camera rendering."""
+"""Objects (chair, box, obstacles), scene assembly and the interpenetration check."""

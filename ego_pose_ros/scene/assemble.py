@@ -25,8 +25,7 @@ from ego_pose_ros.scene.objects import MARKER_BORDER_CELLS, MARKER_CELLS, SceneO
 
 ROOM_HALF_M = 7.0
 WALL_HEIGHT_M = 3.0
-OBJECT_RGBA = {"chair": "0.55 0.35 0.2 1", "table": "0.6 0.5 0.35 1", "box": "0.75 0.6 0.4 1",
-               "obstacle": "0.3 0.45 0.6 1"}
+OBJECT_RGBA = {"chair": "0.55 0.35 0.2 1", "box": "0.75 0.6 0.4 1", "obstacle": "0.3 0.45 0.6 1"}
 
 
 def marker_frame(normal) -> np.ndarray:

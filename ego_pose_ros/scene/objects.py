@@ -1,5 +1,5 @@
-"""Scene objects: chair, table, box, obstacles, with randomised human-range sizes and an
-ArUco marker each.
+"""Scene objects: chair, box, obstacles, with randomised human-range sizes and an ArUco
+marker each.
 
 An object is a set of boxes in its own frame: origin on the floor (for the box: at its
 bottom face's centre), x pointing to its front (the side a person uses), z up. Its world
@@ -7,7 +7,7 @@ pose is (position, yaw). Sizes are drawn uniformly within the ranges below (metr
 are those of ordinary furniture.
 
 Markers: OpenCV's DICT_4X4_50, one id per object (MARKER_IDS), printed with a one-cell
-white border on the object's front (for the table: on its top, near the front edge).
+white border on the object's front.
 ``marker`` gives the marker's centre and its outward normal in the object frame and its
 side length (the black square, without the border).
 """
@@ -29,13 +29,8 @@ CHAIR_SEAT_HEIGHT = (0.42, 0.50)
 CHAIR_SEAT_WIDTH = (0.42, 0.50)
 CHAIR_SEAT_DEPTH = (0.40, 0.48)
 CHAIR_BACK_HEIGHT = (0.35, 0.50)  # above the seat
-TABLE_HEIGHT = (0.70, 0.78)
-TABLE_WIDTH = (0.9, 1.3)  # along y (the long side faces the person)
-TABLE_DEPTH = (0.7, 0.9)
 FLOOR_BOX_SIDE = (0.45, 0.65)
 FLOOR_BOX_HEIGHT = (1.00, 1.20)  # a large carton, pushed at hand height
-TABLE_BOX_SIDE = (0.25, 0.40)
-TABLE_BOX_HEIGHT = (0.15, 0.30)
 OBSTACLE_SIDE = (0.25, 0.45)
 OBSTACLE_HEIGHT = (0.6, 1.3)
 
@@ -51,7 +46,7 @@ class Part:
 @dataclass
 class SceneObject:
     name: str
-    kind: str  # chair | table | box | obstacle
+    kind: str  # chair | box | obstacle
     parts: list[Part]
     position: np.ndarray  # (3,) world position of the object frame
     yaw: float  # rad, rotation of the object frame about z
@@ -108,33 +103,16 @@ def make_chair(rng, name="chair", marker_id=1) -> SceneObject:
                              "back_height": _r(back)})
 
 
-def make_table(rng, name="table", marker_id=2) -> SceneObject:
-    h, w, d = _u(rng, TABLE_HEIGHT), _u(rng, TABLE_WIDTH), _u(rng, TABLE_DEPTH)
-    t, leg = 0.04, 0.03
-    parts = [Part((0.0, 0.0, h - t / 2), (d / 2, w / 2, t / 2))]
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            parts.append(Part((sx * (d / 2 - leg), sy * (w / 2 - leg), (h - t) / 2),
-                              (leg, leg, (h - t) / 2)))
-    size = 0.2
-    return SceneObject(name, "table", [Part(tuple(map(_r, p.centre)), tuple(map(_r, p.half)))
-                                       for p in parts], np.zeros(3), 0.0, marker_id,
-                       (_r(d / 2 - 0.12), _r(w / 2 - 0.15), _r(h + 0.001)), (0.0, 0.0, 1.0),
-                       size, meta={"height": _r(h), "width": _r(w), "depth": _r(d)})
-
-
-def make_box(rng, on_table: bool, name="box", marker_id=3) -> SceneObject:
-    side = TABLE_BOX_SIDE if on_table else FLOOR_BOX_SIDE
-    height = TABLE_BOX_HEIGHT if on_table else FLOOR_BOX_HEIGHT
-    d, w, h = _u(rng, side), _u(rng, side), _u(rng, height)
+def make_box(rng, name="box", marker_id=3) -> SceneObject:
+    """A large carton standing on the floor, pushed at hand height."""
+    d, w, h = _u(rng, FLOOR_BOX_SIDE), _u(rng, FLOOR_BOX_SIDE), _u(rng, FLOOR_BOX_HEIGHT)
     size = _r(min(MARKER_MAX_M, 0.7 * min(w, h)))
-    mass = _r(rng.uniform(3.0, 8.0) if on_table else rng.uniform(8.0, 20.0))
+    mass = _r(rng.uniform(8.0, 20.0))
     return SceneObject(name, "box", [Part((0.0, 0.0, _r(h / 2)), (_r(d / 2), _r(w / 2),
                                                                    _r(h / 2)))],
                        np.zeros(3), 0.0, marker_id, (_r(d / 2 + 0.001), 0.0, _r(h * 0.6)),
                        (1.0, 0.0, 0.0), size, movable=True, mass=mass,
-                       meta={"depth": _r(d), "width": _r(w), "height": _r(h),
-                             "on_table": on_table})
+                       meta={"depth": _r(d), "width": _r(w), "height": _r(h)})
 
 
 def make_obstacle(rng, index: int) -> SceneObject:
