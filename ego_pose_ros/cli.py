@@ -149,6 +149,36 @@ def _inspect_recording(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_kinematic(args: argparse.Namespace) -> int:
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.kinematic.train import TrainConfig, train
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        config = TrainConfig.from_yaml(args.config) if args.config else TrainConfig()
+        summary = train(args.data, args.out, config, resume=args.resume,
+                        progress=not args.quiet)
+    except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary))
+    return 0
+
+
+def _evaluate_kinematic(args: argparse.Namespace) -> int:
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.kinematic.evaluate import evaluate_kinematic, format_table, summary_json
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        result = evaluate_kinematic(args.data, args.ckpt, args.split, progress=not args.json)
+    except (ValueError, RecordingError, CheckpointError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary_json(result), indent=1) if args.json else format_table(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ego_pose",
@@ -196,6 +226,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--png-dir", help="where to write the PNGs")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_inspect_recording)
+
+    p = verbs.add_parser(
+        "train-kinematic", help="train the kinematic pose regressor (PoseReg) on a data set",
+        description="Train PoseReg (optical flow -> CNN -> causal LSTM -> kinematic state) "
+                    "on the training split of a data set made by `ego_pose generate`.")
+    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
+    p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
+    p.add_argument("--config", help="YAML of TrainConfig fields (see config/)")
+    p.add_argument("--resume", action="store_true", help="continue from --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train_kinematic)
+
+    p = verbs.add_parser(
+        "evaluate-kinematic", help="metrics of the kinematic regressor beside a mean-pose reference",
+        description="E_root, E_joint, E_vel, A_accel, E_mpjpe per action of PoseReg on a "
+                    "split, beside the mean training pose carried along the VIO trajectory.")
+    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
+    p.add_argument("--ckpt", help="checkpoint (default: the shipped one)")
+    p.add_argument("--split", default="test", choices=("train", "test", "all"))
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_evaluate_kinematic)
 
     p = verbs.add_parser(
         "build-humanoid", help="regenerate the humanoid MJCF from the CMU skeleton",

@@ -30,3 +30,13 @@ def retargeted(model):
     from ego_pose_ros.motion.retarget import load_motion
 
     return {p.stem: load_motion(p, model) for p in CLIPS}
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory):
+    """Four generated takes (sit, push, avoid, walk), seed 11: (folder, manifest)."""
+    from ego_pose_ros.dataset import generate as G
+
+    out = tmp_path_factory.mktemp("ds") / "data"
+    config = G.GenerateConfig(bvh_dir=str(cmu_dir()), out=str(out), takes=4, seed=11)
+    return out, G.generate(config, progress=False)

@@ -25,10 +25,8 @@ def config(out, takes=4, seed=11, **kw) -> G.GenerateConfig:
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ds") / "data"
-    manifest = G.generate(config(out), progress=False)
-    return out, manifest
+def dataset(small_dataset):
+    return small_dataset
 
 
 def test_manifest_describes_every_take(dataset):

@@ -1,0 +1,1 @@
+"""Kinematic pose regression (PoseReg): optical flow, the regressor, training, inference."""

@@ -1,0 +1,114 @@
+"""`ego_pose evaluate-kinematic`: PoseReg on a split, beside a trivial reference.
+
+Both start from the first frame's true root position and heading (as the seed's PoseReg
+does). The reference knows no video: it is the mean training pose (joint angles, root
+height and tilt) carried along the VIO head trajectory, its root placed so that the mean
+pose's head camera sits where VIO says the camera is, facing the camera's heading. Whatever
+PoseReg does better than that, it learned from the flow.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ego_pose_ros.dataset.reader import read_take, take_paths
+from ego_pose_ros.dataset.walks import heading
+from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.kinematic.flow import cached_flow
+from ego_pose_ros.kinematic.infer import KinematicEstimator
+from ego_pose_ros.kinematic.state import StateLayout
+
+TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
+
+
+def _camera_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Heading of the optical axis (z) of camera orientations."""
+    z = Rotation.from_quat(quat_wxyz[..., [1, 2, 3, 0]]).apply([0.0, 0.0, 1.0])
+    return np.arctan2(z[..., 1], z[..., 0])
+
+
+class MeanPoseReference:
+    """The mean training pose, moved along the VIO head trajectory."""
+
+    def __init__(self, model: mujoco.MjModel, layout: JointLayout, estimator: KinematicEstimator):
+        sl = StateLayout(layout.num_joints)
+        mean = estimator.z_mean
+        tilt = mean[sl.tilt] / np.linalg.norm(mean[sl.tilt])
+        self.layout = layout
+        self.pose = layout.compose_qpos(np.array([0.0, 0.0, mean[sl.height][0]]), tilt,
+                                        mean[sl.angles])
+        data = mujoco.MjData(model)
+        data.qpos[:] = self.pose
+        mujoco.mj_kinematics(model, data)
+        cam = data.site_xpos[layout.head_camera_site].copy()
+        cam_quat = np.zeros(4)
+        mujoco.mju_mat2Quat(cam_quat, data.site_xmat[layout.head_camera_site])
+        self.cam_offset = cam  # root at the origin, heading 0
+        self.cam_yaw = float(_camera_yaw(cam_quat))
+
+    def estimate(self, vio_position: np.ndarray, vio_quat: np.ndarray) -> np.ndarray:
+        yaw = _camera_yaw(vio_quat) - self.cam_yaw
+        c, s = np.cos(yaw), np.sin(yaw)
+        off = self.cam_offset
+        root_xy = vio_position[:, :2] - np.stack([c * off[0] - s * off[1],
+                                                   s * off[0] + c * off[1]], axis=1)
+        tilt = Rotation.from_quat(self.layout.root_quat(self.pose)[[1, 2, 3, 0]])
+        quat = (Rotation.from_euler("z", yaw[:, None]) * tilt).as_quat()[:, [3, 0, 1, 2]]
+        T = len(vio_position)
+        pos = np.c_[root_xy, np.full(T, self.layout.root_pos(self.pose)[2])]
+        return self.layout.compose_qpos(pos, quat, np.tile(self.layout.joint_angles(self.pose),
+                                                           (T, 1)))
+
+
+def evaluate_kinematic(data_dir: str | Path, checkpoint: str | Path | None = None,
+                       split: str = "test", progress: bool = False) -> dict:
+    from tqdm import tqdm
+
+    data_dir = Path(data_dir)
+    model = load_model()
+    layout = JointLayout.from_model(model)
+    estimator = KinematicEstimator.from_checkpoint(checkpoint, layout)
+    reference = MeanPoseReference(model, layout, estimator)
+    paths = take_paths(data_dir, None if split == "all" else split)
+    if not paths:
+        raise ValueError(f"{data_dir}: no takes in split {split!r}")
+    rows_model, rows_ref, per_take = [], [], []
+    for path in tqdm(paths, unit="take", disable=not progress):
+        take = read_take(path, layout, images=False)
+        flows = cached_flow(path, data_dir / "cache" / "flow")
+        qpos, _, _ = estimator.estimate_sequence(flows, take.qpos[0])
+        ref = reference.estimate(take.vio_position, take.vio_quat_wxyz)
+        ref[:, :2] += take.qpos[0, :2] - ref[0, :2]  # the same known start as PoseReg
+        m = evaluate_motion(model, layout, qpos, take.qpos, 30.0)
+        r = evaluate_motion(model, layout, ref, take.qpos, 30.0)
+        rows_model.append((take.action, {k: m[k] for k in TABLE_KEYS}))
+        rows_ref.append((take.action, {k: r[k] for k in TABLE_KEYS}))
+        per_take.append({"id": take.take_id, "action": take.action,
+                         "model": rows_model[-1][1], "reference": rows_ref[-1][1]})
+    return {"model": aggregate(rows_model), "reference": aggregate(rows_ref),
+            "split": split, "takes": per_take}
+
+
+def format_table(result: dict) -> str:
+    lines = [f"split {result['split']}: {result['model']['overall']['takes']} takes",
+             f"{'action':8s} {'method':10s} " + " ".join(f"{k:>9s}" for k in TABLE_KEYS)]
+    actions = [a for a in ("sit", "push", "avoid", "walk", "overall") if a in result["model"]]
+    for action in actions:
+        for name in ("model", "reference"):
+            row = result[name][action]
+            label = "PoseReg" if name == "model" else "mean pose"
+            lines.append(f"{action:8s} {label:10s} " + " ".join(f"{row[k]:9.3f}"
+                                                                for k in TABLE_KEYS))
+    return "\n".join(lines)
+
+
+def summary_json(result: dict) -> dict:
+    """The --json shape: {"model": {action: metrics}, "reference": {...}}."""
+    return {name: {action: {k: v for k, v in row.items() if k in TABLE_KEYS}
+                   for action, row in result[name].items()} for name in ("model", "reference")}

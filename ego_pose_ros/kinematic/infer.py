@@ -1,0 +1,108 @@
+"""Streaming kinematic estimation, for the node and for evaluation (no ROS inside).
+
+    est = KinematicEstimator.from_checkpoint(path)
+    est.reset(initial_qpos)            # or reset_root(xy, yaw)
+    for flow in flows:                 # (2, h, w) per frame, frame 0's flow is zeros
+        out = est.step(flow)           # out.qpos (nq,), out.qvel (nv,), out.phi (hidden,)
+
+``estimate_sequence`` runs a whole take at once and gives the same result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ego_pose_ros.dataset.walks import heading
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.kinematic import checkpoint as ckpt
+from ego_pose_ros.kinematic.state import StateLayout, integrate_state
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "kinematic_posereg.pt"
+
+
+@dataclass
+class KinematicOutput:
+    qpos: np.ndarray  # (nq,) kinematic pose q_bar_t, world
+    qvel: np.ndarray  # (nv,) velocities (root linear: world; root angular: heading frame)
+    state: np.ndarray  # (D,) the kinematic state z_bar_t
+    phi: np.ndarray  # (hidden,) visual context
+
+
+class KinematicEstimator:
+    def __init__(self, payload: dict, layout: JointLayout):
+        self.payload = payload
+        self.layout = layout
+        self.net = ckpt.build_net(payload)
+        self.cfg = ckpt.net_config(payload)
+        self.flow_scale = float(payload["flow_scale"])
+        self.z_mean = payload["z_mean"].numpy()
+        self.z_std = payload["z_std"].numpy()
+        self.fps = float(payload["fps"])
+        self.sl = StateLayout(layout.num_joints)
+        self._lstm = None
+        self._xy = np.zeros(2)
+        self._yaw = 0.0
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path | None = None,
+                        layout: JointLayout | None = None) -> "KinematicEstimator":
+        layout = layout or JointLayout.from_model(load_model())
+        return cls(ckpt.load(path or DEFAULT_CHECKPOINT, layout.joint_names), layout)
+
+    def reset_root(self, xy, yaw: float) -> None:
+        self._lstm = None
+        self._xy = np.asarray(xy, float).copy()
+        self._yaw = float(yaw)
+
+    def reset(self, initial_qpos: np.ndarray) -> None:
+        """Start a take: the LSTM from zero, the root from the initial pose's xy and heading."""
+        q = self.layout.check_qpos(initial_qpos)
+        self.reset_root(self.layout.root_pos(q)[:2], float(heading(self.layout.root_quat(q))))
+
+    def _check_flow(self, flow: np.ndarray, batch: bool) -> np.ndarray:
+        flow = np.asarray(flow, dtype=np.float32)
+        want = (flow.shape[0],) + self.cfg.flow_shape if batch else self.cfg.flow_shape
+        if flow.shape != tuple(want):
+            raise ValueError(f"expected flow of shape {tuple(want)}, found {flow.shape}")
+        if not np.all(np.isfinite(flow)):
+            raise ValueError("flow holds NaN or inf values: expected finite pixel motions")
+        return flow
+
+    def _decode(self, z_norm: torch.Tensor) -> np.ndarray:
+        return z_norm.numpy().astype(float) * self.z_std + self.z_mean
+
+    def step(self, flow: np.ndarray) -> KinematicOutput:
+        flow = self._check_flow(flow, batch=False)
+        with torch.no_grad():
+            z, phi, self._lstm = self.net(torch.from_numpy(flow[None, None] / self.flow_scale),
+                                          self._lstm)
+        state = self._decode(z[0, 0])
+        qpos = integrate_state(self.layout, state[None], self.fps, self._xy, self._yaw)[0]
+        # advance the root for the next frame
+        c, s = np.cos(self._yaw), np.sin(self._yaw)
+        v = state[self.sl.linvel]
+        self._xy = self._xy + np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]]) / self.fps
+        self._yaw += state[self.sl.angvel.start + 2] / self.fps
+        return KinematicOutput(qpos, self._qvel(state, qpos), state, phi[0, 0].numpy())
+
+    def _qvel(self, state: np.ndarray, qpos: np.ndarray) -> np.ndarray:
+        yaw = float(heading(self.layout.root_quat(qpos)))
+        c, s = np.cos(yaw), np.sin(yaw)
+        v = state[self.sl.linvel]
+        lin = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+        return self.layout.compose_qvel(lin, state[self.sl.angvel], state[self.sl.joint_vel])
+
+    def estimate_sequence(self, flows: np.ndarray, initial_qpos: np.ndarray):
+        """(T, 2, h, w) flows -> (T, nq) qpos, (T, D) states, (T, hidden) phi."""
+        flows = self._check_flow(flows, batch=True)
+        self.reset(initial_qpos)
+        with torch.no_grad():
+            z, phi, _ = self.net(torch.from_numpy(flows[None] / self.flow_scale))
+        states = self._decode(z[0])
+        qpos = integrate_state(self.layout, states, self.fps, self._xy, self._yaw)
+        return qpos, states, phi[0].numpy()
