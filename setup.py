@@ -11,7 +11,9 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
     package_data={
-        package_name: ["data/cmu/*.bvh", "data/cmu/*.md", "data/cmu/*.csv"],
+        package_name: ["data/cmu/*.bvh", "data/cmu/*.md", "data/cmu/*.csv",
+                       "checkpoints/*.pt", "checkpoints/*.md", "checkpoints/*.png",
+                       "checkpoints/*.json"],
         f"{package_name}.humanoid": ["assets/*.xml"],
     },
     data_files=[
@@ -48,6 +50,7 @@ setup(
     entry_points={
         "console_scripts": [
             "ego_pose = ego_pose_ros.cli:main",
+            "bag_player = ego_pose_ros.nodes.bag_player:main",
         ],
     },
 )

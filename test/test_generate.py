@@ -183,3 +183,14 @@ def test_cli_exit_code_2_on_bad_input(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert "expected a folder of BVH files" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_two_workers_and_another_size_give_the_same_ground_truth(dataset, tmp_path, layout):
+    out, manifest = dataset
+    par = tmp_path / "par"
+    G.generate(config(par, takes=2, workers=2, width=192, height=144), progress=False)
+    for k in range(2):
+        a = read_take(out / f"take_000{k}", layout)
+        b = read_take(par / f"take_000{k}", layout)
+        np.testing.assert_array_equal(a.qpos, b.qpos)
+        assert b.images.shape[1:] == (144, 192, 3) and b.camera["width"] == 192

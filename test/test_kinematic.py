@@ -131,3 +131,25 @@ def test_malformed_flow_input_is_refused(tiny_checkpoint, layout):
     bad[0, 3, 3] = np.nan
     with pytest.raises(ValueError, match="NaN or inf"):
         est.step(bad)
+
+
+def test_evaluate_kinematic_json_shape(tiny_checkpoint):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    data, out, _ = tiny_checkpoint
+    exe = Path(sys.executable).parent / "ego_pose"
+    run = subprocess.run([str(exe), "evaluate-kinematic", "--data", str(data), "--ckpt", str(out),
+                          "--split", "all", "--json"], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    keys = {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe"}
+    for name in ("model", "reference"):
+        assert set(result[name]) == {"overall", "sit", "push", "avoid", "walk"}
+        for row in result[name].values():
+            assert set(row) == keys and all(np.isfinite(v) for v in row.values())
+    # the reference follows VIO: its root error stays small; the untrained model drifts
+    assert result["reference"]["overall"]["E_root"] < 1.0

@@ -433,7 +433,7 @@ def _read_error(path: Path, exc: BaseException) -> RecordingError:
 
 
 @contextmanager
-def _open_reader(path: Path):
+def open_reader(path: Path):
     """An open rosbags Reader on ``path``, with every failure as a RecordingError."""
     from rosbags.rosbag2 import Reader
 
@@ -464,7 +464,7 @@ def _open_reader(path: Path):
 def list_topics(path: str | Path) -> dict[str, str]:
     """The recording's topics and their message types (``topic -> msgtype``)."""
     path = Path(path)
-    with _open_reader(path) as reader:
+    with open_reader(path) as reader:
         return {conn.topic: conn.msgtype for conn in reader.connections}
 
 
@@ -595,7 +595,7 @@ def iter_messages(path: str | Path, topics: Iterable[str] | None = None
     directory or a bare .mcap file; any failure is a RecordingError naming it.
     """
     path = Path(path)
-    with _open_reader(path) as reader:
+    with open_reader(path) as reader:
         yield from _iter_open(reader, path, topics)
 
 
@@ -658,7 +658,7 @@ def read_recording(path: str | Path, images: bool = True) -> Recording:
     layout does not know are ignored.
     """
     path = Path(path)
-    with _open_reader(path) as reader:
+    with open_reader(path) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         counts: dict[str, int] = {}
         for c in reader.connections:

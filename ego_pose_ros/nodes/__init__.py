@@ -1,0 +1,1 @@
+"""One file per rclpy node, each a thin adapter over the layers."""

@@ -1,0 +1,141 @@
+"""bag_player: plays a rosbag2 recording (mcap or sqlite3 folder, or a bare .mcap file).
+
+Messages are read with rosbags and published as the serialized bytes the bag holds (rclpy
+``publish(bytes)``), so nothing is re-encoded. Each topic keeps its recorded type; its QoS is
+the package's choice for that topic (ego_pose_ros.ros.qos).
+
+Parameters:
+  bag (string, required)        the recording
+  rate (double, 1.0)            playback speed; 0.0 plays as fast as possible
+  loop (bool, false)            start again at the end
+  start_offset (double, 0.0)    seconds of the recording to skip
+  topics (string, "")           comma-separated topics to play; empty plays all
+  publish_clock (bool, true)    publish /clock (rosgraph_msgs/Clock) with the bag time
+  start_delay (double, 0.5)     seconds to wait before playing, for subscribers to connect
+
+Publishes: the recording's topics; /clock. The node exits with code 0 when the recording has
+played (never with loop), 2 when the recording cannot be read.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from contextlib import ExitStack
+
+from ego_pose_ros.ros import convert, qos
+from ego_pose_ros.ros.recording import open_reader
+from ego_pose_ros.ros.params import declare
+
+
+@dataclass(frozen=True)
+class Params:
+    bag: str = ""
+    rate: float = 1.0
+    loop: bool = False
+    start_offset: float = 0.0
+    topics: str = ""
+    publish_clock: bool = True
+    start_delay: float = 0.5
+
+    def validate(self) -> str | None:
+        if not self.bag:
+            return "parameter 'bag' is required: the recording to play"
+        if self.rate < 0.0:
+            return f"rate must be >= 0.0 (0.0: as fast as possible), found {self.rate}"
+        if self.start_offset < 0.0:
+            return f"start_offset must be >= 0.0 s, found {self.start_offset}"
+        return None
+
+
+def message_class(msgtype: str):
+    """'sensor_msgs/msg/Image' -> the rclpy message class."""
+    package, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+class BagPlayer(Node):
+    def __init__(self):
+        super().__init__("bag_player")
+        self.params = declare(self, Params)
+        topics = {t.strip() for t in self.params.topics.split(",") if t.strip()}
+        self.path = Path(self.params.bag)
+        self._stack = ExitStack()
+        self.reader = self._stack.enter_context(open_reader(self.path))
+        self.connections = [c for c in self.reader.connections if not topics or c.topic in topics]
+        if not self.connections:
+            raise RuntimeError(f"{self.path}: none of the topics {sorted(topics)} is recorded")
+        self.publishers_ = {}
+        for c in self.connections:
+            if c.topic not in self.publishers_:
+                self.publishers_[c.topic] = self.create_publisher(
+                    message_class(c.msgtype), c.topic, qos.for_topic(c.topic))
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10) \
+            if self.params.publish_clock else None
+        self.played = 0
+        self.get_logger().info(f"playing {self.path} ({len(self.publishers_)} topics) at rate "
+                               f"{self.params.rate or 'as fast as possible'}")
+
+    def play_once(self) -> None:
+        start_ns = self.reader.start_time + int(self.params.start_offset * 1e9)
+        wall0 = time.perf_counter()
+        for conn, stamp, raw in self.reader.messages(connections=self.connections,
+                                                     start=start_ns):
+            if self.params.rate > 0.0:
+                due = wall0 + (stamp - start_ns) / 1e9 / self.params.rate
+                wait = due - time.perf_counter()
+                if wait > 0:
+                    time.sleep(wait)
+            if self.clock_pub is not None:
+                self.clock_pub.publish(Clock(clock=convert.ns_to_stamp(stamp)))
+            self.publishers_[conn.topic].publish(bytes(raw))
+            self.played += 1
+
+    def flush(self, timeout_s: float = 2.0) -> None:
+        """Wait until reliable subscribers have every message, before the process ends."""
+        from rclpy.duration import Duration
+
+        for pub in self.publishers_.values():
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+
+    def close(self) -> None:
+        self._stack.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = BagPlayer()
+        time.sleep(node.params.start_delay)
+        while True:
+            node.play_once()
+            if not node.params.loop:
+                break
+        node.flush()
+        node.get_logger().info(f"played {node.played} messages")
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # a recording that cannot be read: say so and stop
+        print(f"bag_player: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

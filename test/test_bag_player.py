@@ -1,0 +1,94 @@
+"""bag_player as `ros2 run ego_pose_ros bag_player` would start it, with a subscriber here."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import CameraInfo  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from ego_pose_ros.ros import qos  # noqa: E402
+
+EXE = Path(sys.prefix) / "lib" / "ego_pose_ros" / "bag_player"
+SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
+FRAMES = 180
+
+
+def start(domain: int, *ros_args: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PATH=f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}")
+    return subprocess.Popen([str(EXE), "--ros-args", *ros_args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def stop(proc: subprocess.Popen) -> tuple[int, str]:
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+    return proc.returncode, err
+
+
+def test_plays_every_topic_with_its_qos_and_exits_0():
+    domain = 40 + os.getpid() % 50
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("listener", context=context)
+    got = {"info": [], "root": [], "camera": [], "clock": []}
+    node.create_subscription(String, "/take/info", lambda m: got["info"].append(m.data),
+                             qos.LATCHED)
+    node.create_subscription(PoseStamped, "/gt/root", lambda m: got["root"].append(m),
+                             qos.RELIABLE)
+    node.create_subscription(CameraInfo, "/camera/camera_info",
+                             lambda m: got["camera"].append(m), qos.SENSOR)
+    node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(m), 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=4.0", "-p", "start_delay:=1.5")
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+        drain = time.monotonic() + 2.0  # what the player sent just before it exited
+        while time.monotonic() < drain and len(got["root"]) < FRAMES:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        code, err = stop(proc)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert code == 0, err
+    assert len(got["root"]) == FRAMES, f"/gt/root: {len(got['root'])} of {FRAMES} arrived"
+    assert len(got["camera"]) >= 0.95 * FRAMES, f"/camera/camera_info: {len(got['camera'])}"
+    assert got["info"] and json.loads(got["info"][0])["action"] == "push"
+    clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in got["clock"]]
+    assert clock == sorted(clock) and len(clock) > FRAMES
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got["root"]]
+    assert stamps == sorted(stamps) and stamps[1] - stamps[0] == 33_333_333
+
+
+def test_a_missing_recording_exits_2_with_a_reason(tmp_path):
+    proc = start(91, "-p", f"bag:={tmp_path / 'absent'}")
+    code, err = stop(proc)
+    assert code == 2
+    assert "does not exist; expected a rosbag2 directory" in err and "Traceback" not in err
+
+
+def test_a_bad_parameter_is_named():
+    proc = start(92, "-p", f"bag:={SAMPLE}", "-p", "rate:=-1.0")
+    code, err = stop(proc)
+    assert code == 2 and "rate must be >= 0.0" in err
