@@ -51,6 +51,7 @@ setup(
         "console_scripts": [
             "ego_pose = ego_pose_ros.cli:main",
             "bag_player = ego_pose_ros.nodes.bag_player:main",
+            "camera_vio_node = ego_pose_ros.nodes.camera_vio:main",
         ],
     },
 )

@@ -1,0 +1,183 @@
+"""camera_vio_node: camera images + VIO odometry -> optical flow and the head pose, per image.
+
+Subscribes (sensor-data QoS):
+  /camera/image_raw (sensor_msgs/Image: rgb8, bgr8, mono8) and
+  /camera/image_raw/compressed (sensor_msgs/CompressedImage: jpeg, png): whichever arrives
+  /camera/camera_info (sensor_msgs/CameraInfo)
+  /vio/odometry (nav_msgs/Odometry, world <- camera)
+Publishes, stamped with the image's stamp:
+  /ego/flow (sensor_msgs/Image 32FC2: flow from the previous image, pixels, on a grid of
+            flow_cell x flow_cell pixel cells; frame head_camera)  [sensor-data QoS]
+  /ego/head/pose (geometry_msgs/PoseStamped: the VIO camera pose at the image time, world,
+            ROS optical axes)  [reliable]
+  /diagnostics
+Parameters:
+  flow_cell (int, 4)          pixels per flow cell
+  max_vio_gap_s (double, 0.1) interpolate VIO only between samples this close to the image
+  vio_wait_s (double, 0.5)    how long an image may wait for the VIO that covers it
+Images are processed in stamp order; an image older than the last one processed, or one
+whose VIO never arrives, is skipped with a warning. A malformed message is counted, logged
+and skipped; the node keeps running.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+
+from ego_pose_ros.kinematic.flow import FlowExtractor
+from ego_pose_ros.ros import convert, qos
+from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
+from ego_pose_ros.ros.params import declare
+from ego_pose_ros.ros.sync import PoseBuffer
+
+
+@dataclass(frozen=True)
+class Params:
+    flow_cell: int = 4
+    max_vio_gap_s: float = 0.1
+    vio_wait_s: float = 0.5
+
+    def validate(self) -> str | None:
+        if self.flow_cell < 1:
+            return f"flow_cell must be >= 1 pixel, found {self.flow_cell}"
+        if self.max_vio_gap_s <= 0.0 or self.vio_wait_s < 0.0:
+            return (f"max_vio_gap_s must be > 0 and vio_wait_s >= 0, found "
+                    f"{self.max_vio_gap_s} and {self.vio_wait_s}")
+        return None
+
+
+class CameraVioNode(Node):
+    def __init__(self):
+        super().__init__("camera_vio_node")
+        self.params = declare(self, Params)
+        self.flow = FlowExtractor(self.params.flow_cell)
+        self.vio = PoseBuffer()
+        self.waiting: deque = deque()  # (stamp_ns, frame_id, rgb) waiting for their VIO
+        self.last_image_ns = -1
+        self.camera_K = None
+        self.counts = {"images": 0, "published": 0, "skipped": 0, "malformed": 0,
+                       "no_vio": 0}
+        self.diag = Diagnostics(self)
+        self.flow_pub = self.create_publisher(Image, "/ego/flow", qos.SENSOR)
+        self.head_pub = self.create_publisher(PoseStamped, "/ego/head/pose", qos.RELIABLE)
+        self.create_subscription(Image, "/camera/image_raw", self.on_image, qos.SENSOR)
+        self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
+                                 self.on_image, qos.SENSOR)
+        self.create_subscription(CameraInfo, "/camera/camera_info", self.on_info, qos.SENSOR)
+        self.create_subscription(Odometry, "/vio/odometry", self.on_vio, qos.SENSOR)
+        self.create_timer(0.05, self.expire)
+
+    def _malformed(self, what: str, exc: Exception) -> None:
+        self.counts["malformed"] += 1
+        self.diag.level, self.diag.message = WARN, f"malformed {what}"
+        self.get_logger().warning(f"skipping a malformed {what}: {exc}",
+                                  throttle_duration_sec=2.0)
+
+    def on_info(self, msg: CameraInfo) -> None:
+        try:
+            self.camera_K = convert.camera_matrix(msg)
+        except convert.ConversionError as exc:
+            self._malformed("CameraInfo", exc)
+
+    def on_vio(self, msg: Odometry) -> None:
+        try:
+            odo = convert.odometry_to_arrays(msg)
+        except convert.ConversionError as exc:
+            self._malformed("VIO odometry", exc)
+            return
+        if not self.vio.add(convert.stamp_to_ns(msg.header.stamp), odo["position"],
+                            odo["quat_wxyz"]):
+            self.get_logger().warning("VIO stamp not after the previous one: ignored",
+                                      throttle_duration_sec=2.0)
+        self.drain()
+
+    def on_image(self, msg) -> None:
+        self.counts["images"] += 1
+        try:
+            rgb = convert.image_to_rgb(msg)
+        except convert.ConversionError as exc:
+            self._malformed("image", exc)
+            return
+        stamp = convert.stamp_to_ns(msg.header.stamp)
+        if stamp <= self.last_image_ns or any(s == stamp for s, _, _ in self.waiting):
+            self.counts["skipped"] += 1
+            self.get_logger().warning(f"image stamp {stamp} is not after the last one: "
+                                      "skipped (out of order or duplicate)",
+                                      throttle_duration_sec=2.0)
+            return
+        self.waiting.append((stamp, msg.header.frame_id or "head_camera", rgb))
+        self.drain()
+
+    def drain(self) -> None:
+        gap = int(self.params.max_vio_gap_s * 1e9)
+        while self.waiting:
+            stamp, frame_id, rgb = self.waiting[0]
+            pose = self.vio.at(stamp, gap)
+            if pose is None:
+                latest = self.vio.latest_ns
+                if latest is not None and latest > stamp + gap:
+                    self.waiting.popleft()  # VIO has moved past it: it will never be covered
+                    self._no_vio(stamp)
+                    continue
+                return  # wait for VIO to catch up
+            self.waiting.popleft()
+            self.publish(stamp, frame_id, rgb, pose)
+
+    def expire(self) -> None:
+        """Images that waited longer than vio_wait_s for their VIO are given up."""
+        if not self.waiting:
+            return
+        newest = self.waiting[-1][0]
+        while self.waiting and newest - self.waiting[0][0] > self.params.vio_wait_s * 1e9:
+            stamp, _, _ = self.waiting.popleft()
+            self._no_vio(stamp)
+        self.diag.values.update(self.counts)
+
+    def _no_vio(self, stamp: int) -> None:
+        self.counts["no_vio"] += 1
+        self.get_logger().warning(f"no VIO covers the image at {stamp}: skipped",
+                                  throttle_duration_sec=2.0)
+
+    def publish(self, stamp: int, frame_id: str, rgb: np.ndarray, pose) -> None:
+        try:
+            grid = self.flow.step(rgb)
+        except ValueError as exc:
+            self._malformed("image for optical flow", exc)
+            return
+        self.last_image_ns = stamp
+        self.flow_pub.publish(convert.array_to_float_image(grid.transpose(1, 2, 0), stamp,
+                                                           frame_id))
+        self.head_pub.publish(convert.pose_stamped(pose[0], pose[1], stamp, "world"))
+        self.counts["published"] += 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = CameraVioNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:
+        print(f"camera_vio_node: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""Starting node executables as `ros2 run` would, on a private domain, and stopping them."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+LIB = Path(sys.prefix) / "lib" / "ego_pose_ros"
+
+
+def node_env(domain: int) -> dict:
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                PATH=f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}",
+                PYTHONUNBUFFERED="1")
+
+
+def start(name: str, domain: int, *ros_args: str) -> subprocess.Popen:
+    """The executable `ros2 run ego_pose_ros <name>` starts, in its own process group."""
+    args = [str(LIB / name)] + (["--ros-args", *ros_args] if ros_args else [])
+    return subprocess.Popen(args, env=node_env(domain), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def stop(proc: subprocess.Popen, timeout: float = 20.0) -> tuple[int, str]:
+    """SIGINT to the process group, then wait; SIGKILL if it does not end in time."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+        err += "\n[killed: did not stop on SIGINT]"
+    return proc.returncode, err
+
+
+def wait_exit(proc: subprocess.Popen, timeout: float) -> tuple[int, str]:
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return stop(proc)
+    return proc.returncode, err
+
+
+def spin_until(executor, done, timeout: float, what: str) -> None:
+    """Spin until ``done()`` or fail naming what never arrived."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if done():
+            return
+        executor.spin_once(timeout_sec=0.05)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")

@@ -1,0 +1,63 @@
+"""camera_vio_node between a bag_player and a subscriber: flow and head pose per image."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from sensor_msgs.msg import Image  # noqa: E402
+
+from ego_pose_ros.ros import convert, qos  # noqa: E402
+from ego_pose_ros.ros.recording import read_recording  # noqa: E402
+from graph import spin_until, start, stop, wait_exit  # noqa: E402
+
+SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0002"
+
+
+def test_flow_and_head_pose_for_every_image_at_its_stamp():
+    truth = read_recording(SAMPLE, images=False)
+    domain = 20 + os.getpid() % 20
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("listener", context=context)
+    flows, heads = {}, {}
+    node.create_subscription(Image, "/ego/flow", lambda m: flows.setdefault(
+        convert.stamp_to_ns(m.header.stamp), convert.float_image_to_array(m)), qos.SENSOR)
+    node.create_subscription(PoseStamped, "/ego/head/pose", lambda m: heads.setdefault(
+        convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    cam = start("camera_vio_node", domain)
+    player = None
+    try:
+        spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 20,
+                   "camera_vio_node to advertise /ego/flow")
+        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=3.0",
+                       "-p", "start_delay:=2.0")
+        spin_until(executor, lambda: player.poll() is not None, 60, "bag_player to finish")
+        code, err = wait_exit(player, 5)
+        assert code == 0, err
+        n = len(truth.image_stamps_ns)
+        spin_until(executor, lambda: len(heads) >= 0.95 * n, 10,
+                   f"/ego/head/pose for 95% of the {n} images (got {len(heads)})")
+    finally:
+        cam_code, cam_err = stop(cam)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert cam_code == 0, cam_err
+    assert len(flows) >= 0.95 * n, f"/ego/flow for {len(flows)} of {n} images"
+    # discovery may cost the first frame or two; every stamp is an image's stamp
+    assert set(heads) <= set(truth.image_stamps_ns.tolist())
+    k = n // 2
+    stamp = int(truth.image_stamps_ns[k])
+    assert stamp in heads
+    np.testing.assert_allclose(heads[stamp][0], truth.vio_position[k], atol=1e-9)
+    np.testing.assert_allclose(heads[stamp][1], truth.vio_quat_wxyz[k], atol=1e-9)
+    grid = flows[max(flows)]
+    assert grid.shape == (30, 40, 2) and np.isfinite(grid).all() and np.abs(grid).max() > 0
