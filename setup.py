@@ -52,6 +52,8 @@ setup(
             "ego_pose = ego_pose_ros.cli:main",
             "bag_player = ego_pose_ros.nodes.bag_player:main",
             "camera_vio_node = ego_pose_ros.nodes.camera_vio:main",
+            "kinematic_node = ego_pose_ros.nodes.kinematic:main",
+            "object_pose_node = ego_pose_ros.nodes.object_pose:main",
         ],
     },
 )

@@ -1,0 +1,163 @@
+"""object_pose_node: object poses in the world from the ArUco markers the head camera sees.
+
+Subscribes:
+  /camera/image_raw, /camera/image_raw/compressed  [sensor-data QoS]
+  /camera/camera_info  [sensor-data QoS]
+  /ego/head/pose (geometry_msgs/PoseStamped: the camera pose at each image stamp, world)
+  /take/info (std_msgs/String, transient-local): the objects and their markers (size, place
+      on the object); or the ``objects_file`` parameter (a JSON list of the same objects)
+  /gt/objects/<name>/pose, only with ``passthrough``
+Publishes, stamped with the image's stamp  [reliable]:
+  /ego/objects/<name>/pose (geometry_msgs/PoseStamped, world): detected markers -> PnP ->
+      world with the head pose; fixed objects average their estimates, the box follows its
+      latest one; with ``passthrough`` the recording's /gt/objects poses instead
+  /diagnostics
+Parameters:
+  passthrough (bool, false)  republish the recording's object poses instead of detecting
+  objects_file (string, "")  JSON objects, for recordings without /take/info
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from std_msgs.msg import String
+
+from ego_pose_ros.ros import convert, qos
+from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
+from ego_pose_ros.ros.params import declare
+from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
+
+PENDING = 30  # images or head poses kept while waiting for their partner
+
+
+@dataclass(frozen=True)
+class Params:
+    passthrough: bool = False
+    objects_file: str = ""
+
+    def validate(self) -> str | None:
+        if self.objects_file and not Path(self.objects_file).is_file():
+            return f"objects_file {self.objects_file!r} does not exist"
+        return None
+
+
+class ObjectPoseNode(Node):
+    def __init__(self):
+        super().__init__("object_pose_node")
+        self.params = declare(self, Params)
+        self.estimator = None
+        self.tracker = None
+        self.K = None
+        self.images: OrderedDict = OrderedDict()
+        self.heads: OrderedDict = OrderedDict()
+        self.pubs: dict[str, object] = {}
+        self.counts = {"images": 0, "detections": 0, "published": 0, "malformed": 0}
+        self.diag = Diagnostics(self)
+        if self.params.objects_file:
+            self.set_objects(json.loads(Path(self.params.objects_file).read_text()))
+        self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
+        if not self.params.passthrough:
+            self.create_subscription(Image, "/camera/image_raw", self.on_image, qos.SENSOR)
+            self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
+                                     self.on_image, qos.SENSOR)
+            self.create_subscription(CameraInfo, "/camera/camera_info", self.on_camera,
+                                     qos.SENSOR)
+            self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.RELIABLE)
+
+    def _warn(self, what: str, exc) -> None:
+        self.counts["malformed"] += 1
+        self.diag.level, self.diag.message = WARN, what
+        self.get_logger().warning(f"{what}: {exc}", throttle_duration_sec=2.0)
+
+    def set_objects(self, objects: list[dict]) -> None:
+        if self.estimator is not None:
+            return
+        try:
+            models = [MarkerModel.from_description(o) for o in objects]
+        except (KeyError, TypeError, ValueError) as exc:
+            self._warn("object descriptions without marker geometry", exc)
+            return
+        self.estimator = MarkerPoseEstimator(models)
+        self.tracker = ObjectTracker(models)
+        for m in models:
+            topic = f"/ego/objects/{m.object_name}/pose"
+            self.pubs[m.object_name] = self.create_publisher(PoseStamped, topic, qos.RELIABLE)
+            if self.params.passthrough:
+                self.create_subscription(
+                    PoseStamped, f"/gt/objects/{m.object_name}/pose",
+                    lambda msg, name=m.object_name: self.pubs[name].publish(msg), qos.RELIABLE)
+        self.get_logger().info(f"tracking {[m.object_name for m in models]}")
+
+    def on_info(self, msg: String) -> None:
+        try:
+            self.set_objects(json.loads(msg.data).get("objects", []))
+        except (json.JSONDecodeError, AttributeError) as exc:
+            self._warn("unreadable /take/info", exc)
+
+    def on_camera(self, msg: CameraInfo) -> None:
+        try:
+            self.K = convert.camera_matrix(msg)
+        except convert.ConversionError as exc:
+            self._warn("malformed CameraInfo", exc)
+
+    def on_image(self, msg) -> None:
+        self.counts["images"] += 1
+        self._add(self.images, convert.stamp_to_ns(msg.header.stamp), msg)
+
+    def on_head(self, msg: PoseStamped) -> None:
+        self._add(self.heads, convert.stamp_to_ns(msg.header.stamp), msg)
+
+    def _add(self, store: OrderedDict, stamp: int, msg) -> None:
+        store[stamp] = msg
+        while len(store) > PENDING:
+            store.popitem(last=False)
+        for s in [s for s in self.images if s in self.heads]:
+            self.process(s, self.images.pop(s), self.heads.pop(s))
+
+    def process(self, stamp: int, image_msg, head_msg) -> None:
+        if self.estimator is None or self.K is None:
+            return
+        try:
+            rgb = convert.image_to_rgb(image_msg)
+            cam_pos, cam_quat = convert.pose_to_arrays(head_msg.pose)
+        except convert.ConversionError as exc:
+            self._warn("malformed image or head pose", exc)
+            return
+        for name, (p, q) in self.estimator.object_poses(rgb, self.K, cam_pos, cam_quat).items():
+            self.counts["detections"] += 1
+            position, quat = self.tracker.update(name, p, q)
+            self.pubs[name].publish(convert.pose_stamped(position, quat, stamp, "world"))
+            self.counts["published"] += 1
+        self.diag.values.update(self.counts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = ObjectPoseNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:
+        print(f"object_pose_node: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

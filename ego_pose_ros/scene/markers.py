@@ -1,0 +1,117 @@
+"""Object poses from the ArUco markers on them: OpenCV detection, PnP, then the world.
+
+Each object carries one marker (scene.objects). Its corners, in the marker frame (x right
+and y up as printed, z out of the face; scene.assemble.marker_frame), are
+(-s/2, s/2), (s/2, s/2), (s/2, -s/2), (-s/2, -s/2) for a black square of side s, in the
+order OpenCV's detector returns them. ``solvePnP`` (IPPE_SQUARE) gives the marker in the
+camera's optical frame; the camera pose (from VIO) takes it to the world, and the marker's
+known place on its object gives the object's pose.
+
+At 160 x 120 a marker 2 m away spans about 10 pixels: one pixel of corner error is 10 % of
+its depth. Fixed objects therefore average their estimates over frames (ObjectTracker).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ego_pose_ros.scene.assemble import marker_frame
+from ego_pose_ros.scene.objects import ARUCO_DICTIONARY
+
+MIN_MARKER_PX = 8.0  # smaller detections are too imprecise to use
+
+
+@dataclass(frozen=True)
+class MarkerModel:
+    """Where a marker sits on its object."""
+
+    object_name: str
+    marker_id: int
+    size: float  # side of the black square, m
+    R_obj_marker: np.ndarray  # (3, 3) marker axes in the object frame
+    p_obj_marker: np.ndarray  # (3,) marker centre in the object frame
+    movable: bool = False
+
+    @classmethod
+    def from_description(cls, obj: dict) -> "MarkerModel":
+        """From an object of a take's info (SceneObject.describe())."""
+        return cls(obj["name"], int(obj["marker_id"]), float(obj["marker_size"]),
+                   marker_frame(obj["marker_normal"]), np.asarray(obj["marker_centre"], float),
+                   bool(obj.get("movable", False)))
+
+
+def _detector() -> cv2.aruco.ArucoDetector:
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY), params)
+
+
+class MarkerPoseEstimator:
+    def __init__(self, models: list[MarkerModel]):
+        self.models = {m.marker_id: m for m in models}
+        self.detector = _detector()
+
+    def detect(self, rgb: np.ndarray) -> dict[int, np.ndarray]:
+        """Marker id -> (4, 2) corners, for the known markers that are large enough."""
+        corners, ids, _ = self.detector.detectMarkers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        out = {}
+        if ids is None:
+            return out
+        for c, i in zip(corners, ids.ravel()):
+            c = c.reshape(4, 2)
+            if int(i) in self.models and np.linalg.norm(c[0] - c[2]) >= MIN_MARKER_PX * 1.4:
+                out[int(i)] = c
+        return out
+
+    def object_poses(self, rgb: np.ndarray, K: np.ndarray, cam_position: np.ndarray,
+                     cam_quat_wxyz: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Object name -> (position, quaternion w x y z) in the world, for every object whose
+        marker the image shows. The camera pose is the optical frame in the world."""
+        R_wc = Rotation.from_quat(np.asarray(cam_quat_wxyz)[[1, 2, 3, 0]]).as_matrix()
+        out = {}
+        for marker_id, corners in self.detect(rgb).items():
+            m = self.models[marker_id]
+            h = m.size / 2
+            obj_pts = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], np.float32)
+            ok, rvec, tvec = cv2.solvePnP(obj_pts, corners.astype(np.float32), K, None,
+                                          flags=cv2.SOLVEPNP_IPPE_SQUARE)
+            if not ok:
+                continue
+            R_cm = Rotation.from_rotvec(rvec.ravel()).as_matrix()
+            R_wm = R_wc @ R_cm
+            p_wm = np.asarray(cam_position, float) + R_wc @ tvec.ravel()
+            R_wo = R_wm @ m.R_obj_marker.T
+            p_wo = p_wm - R_wo @ m.p_obj_marker
+            x, y, z, w = Rotation.from_matrix(R_wo).as_quat()
+            out[m.object_name] = (p_wo, np.array([w, x, y, z]))
+        return out
+
+
+class ObjectTracker:
+    """Keeps each object's latest estimate; fixed objects average theirs, upright (objects
+    stand on the floor: only yaw is kept, and the height of a fixed object is its mean)."""
+
+    def __init__(self, models: list[MarkerModel]):
+        self.movable = {m.object_name: m.movable for m in models}
+        self._sum: dict[str, list] = {}
+
+    def update(self, name: str, position: np.ndarray, quat_wxyz: np.ndarray):
+        fwd = Rotation.from_quat(np.asarray(quat_wxyz)[[1, 2, 3, 0]]).apply([1.0, 0.0, 0.0])
+        yaw_vec = np.array([fwd[0], fwd[1]])
+        if self.movable.get(name, False) or name not in self._sum:
+            self._sum[name] = [np.asarray(position, float).copy(), yaw_vec.copy(), 1]
+        else:
+            s = self._sum[name]
+            s[0] += position
+            s[1] += yaw_vec
+            s[2] += 1
+        return self.pose(name)
+
+    def pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        p, v, n = self._sum[name]
+        yaw = float(np.arctan2(v[1], v[0]))
+        return p / n, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])

@@ -1,0 +1,56 @@
+"""bag_player -> camera_vio_node -> object_pose_node -> a subscriber here."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+
+from ego_pose_ros.ros import convert, qos  # noqa: E402
+from ego_pose_ros.ros.recording import read_recording  # noqa: E402
+from graph import spin_until, start, stop, wait_exit  # noqa: E402
+
+SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0000"
+
+
+@pytest.mark.parametrize("passthrough", [False, True])
+def test_chair_pose_from_its_marker_or_passed_through(passthrough):
+    truth = read_recording(SAMPLE, images=False)
+    domain = (100 if passthrough else 120) + os.getpid() % 20
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("listener", context=context)
+    poses = {}
+    node.create_subscription(PoseStamped, "/ego/objects/chair/pose", lambda m: poses.setdefault(
+        convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    procs = {"camera_vio_node": start("camera_vio_node", domain),
+             "object_pose_node": start("object_pose_node", domain, "-p",
+                                       f"passthrough:={str(passthrough).lower()}")}
+    try:
+        spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 30,
+                   "camera_vio_node to start")
+        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=3.0",
+                       "-p", "start_delay:=2.0")
+        spin_until(executor, lambda: player.poll() is not None, 60, "bag_player to finish")
+        assert wait_exit(player, 5)[0] == 0
+        want = 0.95 * len(truth.image_stamps_ns) if passthrough else 10
+        spin_until(executor, lambda: len(poses) >= want, 10,
+                   f"{want:.0f} /ego/objects/chair/pose messages (got {len(poses)})")
+    finally:
+        results = {name: stop(p) for name, p in procs.items()}
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    for name, (code, err) in results.items():
+        assert code == 0, f"{name} exited {code}: {err[-2000:]}"
+    assert set(poses) <= set(truth.image_stamps_ns.tolist())
+    last = max(poses)
+    chair = truth.objects["chair"]["position"][0]
+    assert np.linalg.norm(poses[last][0] - chair) < (1e-9 if passthrough else 0.2)
