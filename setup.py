@@ -54,6 +54,7 @@ setup(
             "camera_vio_node = ego_pose_ros.nodes.camera_vio:main",
             "kinematic_node = ego_pose_ros.nodes.kinematic:main",
             "object_pose_node = ego_pose_ros.nodes.object_pose:main",
+            "recorder = ego_pose_ros.nodes.recorder:main",
         ],
     },
 )

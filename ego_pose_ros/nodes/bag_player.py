@@ -12,6 +12,9 @@ Parameters:
   topics (string, "")           comma-separated topics to play; empty plays all
   publish_clock (bool, true)    publish /clock (rosgraph_msgs/Clock) with the bag time
   start_delay (double, 0.5)     seconds to wait before playing, for subscribers to connect
+  wait_for_subscribers (string, "")  comma-separated topics that must each have a
+                                subscriber before playing (after start_delay)
+  wait_timeout_s (double, 30.0) how long to wait for them; then play anyway, with a warning
 
 Publishes: the recording's topics; /clock. The node exits with code 0 when the recording has
 played (never with loop), 2 when the recording cannot be read.
@@ -46,6 +49,8 @@ class Params:
     topics: str = ""
     publish_clock: bool = True
     start_delay: float = 0.5
+    wait_for_subscribers: str = ""
+    wait_timeout_s: float = 30.0
 
     def validate(self) -> str | None:
         if not self.bag:
@@ -85,6 +90,20 @@ class BagPlayer(Node):
         self.get_logger().info(f"playing {self.path} ({len(self.publishers_)} topics) at rate "
                                f"{self.params.rate or 'as fast as possible'}")
 
+    def wait_for_subscribers(self) -> None:
+        wanted = [t.strip() for t in self.params.wait_for_subscribers.split(",") if t.strip()]
+        unknown = [t for t in wanted if t not in self.publishers_]
+        if unknown:
+            self.get_logger().warning(f"not in the recording, not waited for: {unknown}")
+        wanted = [t for t in wanted if t in self.publishers_]
+        deadline = time.monotonic() + self.params.wait_timeout_s
+        while wanted and time.monotonic() < deadline:
+            wanted = [t for t in wanted if self.publishers_[t].get_subscription_count() < 1]
+            time.sleep(0.05)
+        if wanted:
+            self.get_logger().warning(f"no subscriber on {wanted} after "
+                                      f"{self.params.wait_timeout_s} s: playing anyway")
+
     def play_once(self) -> None:
         start_ns = self.reader.start_time + int(self.params.start_offset * 1e9)
         wall0 = time.perf_counter()
@@ -118,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         node = BagPlayer()
         time.sleep(node.params.start_delay)
+        node.wait_for_subscribers()
         while True:
             node.play_once()
             if not node.params.loop:

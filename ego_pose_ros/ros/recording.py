@@ -322,6 +322,10 @@ class RecordingWriter:
             raise RecordingError(f"{self.path}: writing {msgtype} on {topic} failed: "
                                  f"{exc}") from exc
 
+    def write_message(self, topic: str, msgtype: str, message, stamp_ns: int) -> None:
+        """Write a rosbags message object (of ``msgtype``, e.g. 'sensor_msgs/msg/Image')."""
+        self._write(topic, msgtype, message, _check_stamp(stamp_ns))
+
     def write_take_info(self, stamp_ns: int, info: dict) -> None:
         """The take's description as JSON (sorted keys) in a std_msgs/String on TAKE_INFO."""
         stamp = _check_stamp(stamp_ns)
