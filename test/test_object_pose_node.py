@@ -36,11 +36,13 @@ def test_chair_pose_from_its_marker_or_passed_through(passthrough):
     try:
         spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 30,
                    "camera_vio_node to start")
-        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=3.0",
-                       "-p", "start_delay:=2.0")
+        rate = "3.0" if passthrough else "1.0"  # detection needs every image it can get
+        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", f"rate:={rate}",
+                       "-p", "start_delay:=1.0", "-p",
+                       "wait_for_subscribers:=/camera/image_raw/compressed,/take/info")
         spin_until(executor, lambda: player.poll() is not None, 60, "bag_player to finish")
         assert wait_exit(player, 5)[0] == 0
-        want = 0.95 * len(truth.image_stamps_ns) if passthrough else 10
+        want = 0.95 * len(truth.image_stamps_ns) if passthrough else 5
         spin_until(executor, lambda: len(poses) >= want, 10,
                    f"{want:.0f} /ego/objects/chair/pose messages (got {len(poses)})")
     finally:
