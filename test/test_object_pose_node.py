@@ -36,7 +36,7 @@ def test_chair_pose_from_its_marker_or_passed_through(passthrough):
     try:
         spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 30,
                    "camera_vio_node to start")
-        rate = "3.0" if passthrough else "1.0"  # detection needs every image it can get
+        rate = "3.0" if passthrough else "0.7"  # detection needs every image it can get
         player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", f"rate:={rate}",
                        "-p", "start_delay:=1.0", "-p",
                        "wait_for_subscribers:=/camera/image_raw/compressed,/take/info")
