@@ -15,11 +15,14 @@ export MUJOCO_GL := egl
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: run test setup system-packages clean
+.PHONY: run inspect test setup system-packages clean
 
 SAMPLES := $(wildcard bags/samples/take_*)
 
 run: setup
+	$(BIN)/ego_pose run --out out/run
+
+inspect: setup
 	@mkdir -p out
 	$(BIN)/ego_pose inspect-motion ego_pose_ros/data/cmu/*.bvh
 	$(BIN)/ego_pose inspect-motion ego_pose_ros/data/cmu/07_12.bvh --json > out/07_12.json

@@ -24,7 +24,9 @@ setup(
         # scripts there (setup.cfg); pip ignores setup.cfg's script dirs, so these small
         # wrappers are installed as data, which pip keeps executable.
         (f"lib/{package_name}", glob("scripts/*")),
-    ],
+        # the sample recordings, for `ego_pose run` without --bag after an install
+        (f"share/{package_name}/bags/samples", glob("bags/samples/*.json")),
+    ] + [(f"share/{package_name}/{d}", glob(f"{d}/*")) for d in sorted(glob("bags/samples/take_*"))],
     python_requires=">=3.10",
     install_requires=[
         "numpy>=1.26",
@@ -55,6 +57,7 @@ setup(
             "kinematic_node = ego_pose_ros.nodes.kinematic:main",
             "object_pose_node = ego_pose_ros.nodes.object_pose:main",
             "recorder = ego_pose_ros.nodes.recorder:main",
+            "physics_policy_node = ego_pose_ros.nodes.physics_policy:main",
         ],
     },
 )

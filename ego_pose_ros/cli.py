@@ -179,6 +179,28 @@ def _evaluate_kinematic(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from ego_pose_ros.evaluation.run import RunError, format_metrics, run
+    from ego_pose_ros.ros.recording import RecordingError
+
+    if args.policy:
+        print("error: --policy: no policy checkpoint exists yet; the physics node runs in its "
+              "zero_residual mode (PD tracking of the kinematic pose)", file=sys.stderr)
+        return 2
+    try:
+        result = run(args.bag, Path(args.out), args.rate, render=not args.no_video)
+    except (RecordingError, RunError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: every node was stopped", file=sys.stderr)
+        return 130
+    print(format_metrics(result))
+    print(f"wrote {args.out}/estimate.mcap, {args.out}/metrics.json"
+          + ("" if args.no_video else f", {args.out}/estimate.mp4"))
+    return 0 if result["frames_out"] > 0 else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ego_pose",
@@ -247,6 +269,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="test", choices=("train", "test", "all"))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_evaluate_kinematic)
+
+    p = verbs.add_parser(
+        "run", help="run the node graph on a recording; record, score and render the estimate",
+        description="Start the nodes as separate processes on a private ROS domain, replay "
+                    "a recording through them, record the estimates to OUT/estimate.mcap, "
+                    "score them against the ground truth (OUT/metrics.json) and render "
+                    "OUT/estimate.mp4. Without --bag: the shipped sample.")
+    p.add_argument("--bag", help="recording (default: bags/samples/take_0000)")
+    p.add_argument("--out", default="out/run", help="output folder (default out/run)")
+    p.add_argument("--rate", type=float, default=1.0, help="playback rate (default 1.0)")
+    p.add_argument("--policy", help="policy checkpoint (none exists yet)")
+    p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
+    p.set_defaults(func=_run)
 
     p = verbs.add_parser(
         "build-humanoid", help="regenerate the humanoid MJCF from the CMU skeleton",

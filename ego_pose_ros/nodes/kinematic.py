@@ -13,6 +13,7 @@ Publishes, stamped with the flow's (= the image's) stamp  [reliable]:
   /diagnostics
 Parameters:
   checkpoint (string, "")  the regressor checkpoint; empty: the shipped one
+  threads (int, 1)         torch CPU threads (the network is small: one is fastest)
 Flow that arrives before the first head pose waits for it (up to 30 frames); flow with a
 stamp not after the last one, or of the wrong shape, is skipped with a warning.
 """
@@ -25,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import rclpy
+import torch
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -44,8 +46,11 @@ MAX_WAITING = 30
 @dataclass(frozen=True)
 class Params:
     checkpoint: str = ""
+    threads: int = 1
 
     def validate(self) -> str | None:
+        if self.threads < 1:
+            return f"threads must be >= 1, found {self.threads}"
         return None
 
 
@@ -53,6 +58,7 @@ class KinematicNode(Node):
     def __init__(self):
         super().__init__("kinematic_node")
         self.params = declare(self, Params)
+        torch.set_num_threads(self.params.threads)
         model = load_model()
         self.layout = JointLayout.from_model(model)
         self.estimator = KinematicEstimator.from_checkpoint(self.params.checkpoint or None,

@@ -65,6 +65,23 @@ class SceneObject:
     def to_world(self, local: np.ndarray) -> np.ndarray:
         return Rotation.from_euler("z", self.yaw).apply(np.asarray(local, float)) + self.position
 
+    @classmethod
+    def from_description(cls, d: dict) -> "SceneObject":
+        """The inverse of describe() (a take's info lists its objects this way)."""
+        known = {"name", "kind", "marker_id", "marker_size", "movable", "position", "yaw",
+                 "parts", "marker_centre", "marker_normal"}
+        try:
+            return cls(d["name"], d["kind"],
+                       [Part(tuple(p["centre"]), tuple(p["half"])) for p in d["parts"]],
+                       np.asarray(d["position"], float), float(d["yaw"]), int(d["marker_id"]),
+                       tuple(d["marker_centre"]), tuple(d["marker_normal"]),
+                       float(d["marker_size"]), bool(d.get("movable", False)),
+                       float(d.get("mass", 0.0) or 10.0) if d.get("movable") else 0.0,
+                       {k: v for k, v in d.items() if k not in known})
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"object description {d.get('name', '?')!r} is incomplete: "
+                             f"{exc}") from exc
+
     def describe(self) -> dict:
         """JSON-ready description (for the take info and the manifest)."""
         return {"name": self.name, "kind": self.kind, "marker_id": self.marker_id,
@@ -73,7 +90,7 @@ class SceneObject:
                 "yaw": round(float(self.yaw), 4),
                 "parts": [{"centre": list(p.centre), "half": list(p.half)} for p in self.parts],
                 "marker_centre": list(self.marker_centre),
-                "marker_normal": list(self.marker_normal), **self.meta}
+                "marker_normal": list(self.marker_normal), "mass": self.mass, **self.meta}
 
 
 def _u(rng: np.random.Generator, lo_hi: tuple[float, float]) -> float:

@@ -1,0 +1,68 @@
+"""PD tracking of a target pose by the simulated humanoid (the zero-residual controller).
+
+Per 30 Hz control step, SUBSTEPS physics steps of 1/450 s; at each, every hinge gets
+tau = kp (q_d - q) - kd qdot, clipped to its torque limit (gains and limits from the model's
+actuators). The root is not actuated: the humanoid must balance on its own, which PD
+tracking of a kinematic pose alone does not do for long. A fall (head below
+FALL_HEAD_HEIGHT_M, or the pelvis below FALL_PELVIS_HEIGHT_M) is reported so that the caller
+can reset, as the seed does.
+
+The policy (a residual on q_d) builds on this; with a zero residual it is exactly this.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ego_pose_ros.humanoid import spec
+from ego_pose_ros.humanoid.layout import JointLayout
+
+FALL_HEAD_HEIGHT_M = 0.6
+FALL_PELVIS_HEIGHT_M = 0.3
+
+
+class PDTracker:
+    def __init__(self, model: mujoco.MjModel, layout: JointLayout,
+                 substeps: int = spec.CONTROL_SUBSTEPS):
+        self.model, self.layout, self.substeps = model, layout, substeps
+        self.data = mujoco.MjData(model)
+        self.head = model.body("head").id
+        self.pelvis = model.body("pelvis").id
+        self.act = layout.actuator_of_joint
+
+    @property
+    def dt(self) -> float:
+        return self.model.opt.timestep * self.substeps
+
+    def reset(self, qpos: np.ndarray, qvel: np.ndarray | None = None) -> None:
+        """Set the humanoid's state (other bodies keep theirs) and recompute."""
+        L = self.layout
+        self.data.qpos[:L.nq] = qpos
+        self.data.qvel[:L.nv] = 0.0 if qvel is None else qvel
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_free_body(self, qpos_adr: int, position, quat_wxyz) -> None:
+        self.data.qpos[qpos_adr:qpos_adr + 3] = position
+        self.data.qpos[qpos_adr + 3:qpos_adr + 7] = quat_wxyz
+
+    def step(self, target_angles: np.ndarray) -> bool:
+        """Track ``target_angles`` (J,) for one control step; returns True on a fall."""
+        L, d = self.layout, self.data
+        lo, hi = -L.torque_limit, L.torque_limit
+        for _ in range(self.substeps):
+            q = d.qpos[L.joint_qpos]
+            qd = d.qvel[L.joint_qvel]
+            d.ctrl[self.act] = np.clip(L.kp * (target_angles - q) - L.kd * qd, lo, hi)
+            mujoco.mj_step(self.model, d)
+        return self.fallen()
+
+    def fallen(self) -> bool:
+        return bool(self.data.xpos[self.head, 2] < FALL_HEAD_HEIGHT_M
+                    or self.data.xpos[self.pelvis, 2] < FALL_PELVIS_HEIGHT_M)
+
+    def humanoid_qpos(self) -> np.ndarray:
+        return self.data.qpos[:self.layout.nq].copy()
+
+    def humanoid_qvel(self) -> np.ndarray:
+        return self.data.qvel[:self.layout.nv].copy()

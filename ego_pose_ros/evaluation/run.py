@@ -1,0 +1,279 @@
+"""`ego_pose run`: the whole graph on a recording, as separate processes, then the numbers.
+
+The nodes (camera_vio_node, kinematic_node, object_pose_node, physics_policy_node, recorder,
+bag_player) run as the executables `ros2 run` starts, each in its own process group, on a
+private ROS_DOMAIN_ID with discovery kept on localhost. The recorder writes the estimates
+(/ego/* and /diagnostics) to OUT/estimate.mcap. Where the recording has ground truth, the
+estimate is compared with it frame by frame (same image stamps): OUT/metrics.json and a
+table. OUT/estimate.mp4 shows the estimate (left) beside the ground truth (right) from a
+third-person camera, with the objects. Every child is stopped and reaped at the end, on an
+error and on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ego_pose_ros.ros import recording as rec
+
+NODES = ("camera_vio_node", "kinematic_node", "object_pose_node", "physics_policy_node")
+SAMPLE = Path("bags") / "samples" / "take_0000"
+
+
+def default_bag() -> Path:
+    """The shipped sample: in this checkout, or installed under share/ego_pose_ros/."""
+    for root in (Path(__file__).resolve().parents[2], Path(sys.prefix) / "share" / "ego_pose_ros"):
+        if (root / SAMPLE).is_dir():
+            return root / SAMPLE
+    raise RunError(f"no shipped sample found ({SAMPLE} in the checkout or the install)")
+METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
+
+
+class RunError(RuntimeError):
+    pass
+
+
+def executable(name: str) -> str:
+    """Where `ros2 run ego_pose_ros <name>` finds it, else the console script on PATH."""
+    lib = Path(sys.prefix) / "lib" / "ego_pose_ros" / name
+    if lib.is_file():
+        return str(lib)
+    found = shutil.which(name)
+    if not found:
+        raise RunError(f"cannot find the executable {name!r}: is the package installed?")
+    return found
+
+
+class Graph:
+    """Child processes in their own process groups, always stopped and reaped."""
+
+    def __init__(self, domain: int, log_dir: Path):
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+                        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
+                        PATH=f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}")
+        self.log_dir = log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs = {}
+
+    def start(self, name: str, *params: str) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "w")
+        self.logs[name] = log
+        args = [executable(name)] + (["--ros-args", *params] if params else [])
+        proc = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        self.procs[name] = proc
+        return proc
+
+    def dead(self) -> list[str]:
+        return [n for n, p in self.procs.items() if p.poll() is not None and n != "bag_player"]
+
+    def stop(self, name: str, timeout: float = 15.0) -> int:
+        proc = self.procs[name]
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        self.logs[name].close()
+        return proc.returncode
+
+    def stop_all(self) -> dict[str, int]:
+        order = [n for n in ("bag_player", *NODES, "recorder") if n in self.procs]
+        return {n: self.stop(n) for n in order}
+
+
+def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) -> dict:
+    from ego_pose_ros.ros.watch import GraphWatch
+
+    bag = Path(bag)
+    topics = rec.list_topics(bag)  # a RecordingError names what is wrong with it
+    images = [t for t in (rec.IMAGE, rec.IMAGE_COMPRESSED) if t in topics]
+    if not images or rec.VIO not in topics:
+        raise RunError(f"{bag}: expected camera images and {rec.VIO}, found {sorted(topics)}")
+    out.mkdir(parents=True, exist_ok=True)
+    estimate_dir = out / "estimate"
+    for stale in (estimate_dir, out / "estimate.partial"):
+        if stale.exists():
+            shutil.rmtree(stale)
+    domain = 100 + os.getpid() % 100
+    graph = Graph(domain, out)
+    watch = GraphWatch(domain)
+    codes: dict[str, int] = {}
+    t_start = time.monotonic()
+    try:
+        graph.start("recorder", "-p", f"output:={estimate_dir}", "-p",
+                    "topics:=/ego/*,/diagnostics")
+        for name in NODES:
+            graph.start(name)
+        missing = watch.wait_for(
+            publishers={"/ego/flow": 1, "/ego/kinematic/joint_states": 1,
+                        "/ego/pose/joint_states": 1},
+            subscribers={"/ego/flow": 1, "/ego/kinematic/joint_states": 2,
+                         "/ego/pose/joint_states": 2, "/ego/head/pose": 2},
+            timeout=60.0, alive=lambda: not graph.dead())
+        if missing:
+            raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
+                           f"logs in {out}")
+        player = graph.start("bag_player", "-p", f"bag:={bag}", "-p", f"rate:={rate}",
+                             "-p", "start_delay:=0.2", "-p",
+                             f"wait_for_subscribers:={images[0]},{rec.VIO}")
+        while player.poll() is None:
+            watch.spin(0.2)
+            if graph.dead():
+                break
+        # let the last frames through the graph: until no estimate arrives for 1.5 s
+        last = len(watch.outputs)
+        idle_since = time.monotonic()
+        while time.monotonic() - idle_since < 1.5:
+            watch.spin(0.1)
+            if len(watch.outputs) != last:
+                last, idle_since = len(watch.outputs), time.monotonic()
+        diagnostics = dict(watch.diagnostics)
+    finally:
+        codes = graph.stop_all()
+        watch.close()
+    wall = time.monotonic() - t_start
+    mcap = estimate_dir / "estimate.mcap"
+    if not mcap.is_file():
+        raise RunError(f"the recorder wrote no estimate (exit codes {codes}); logs in {out}")
+    os.replace(mcap, out / "estimate.mcap")
+    shutil.rmtree(estimate_dir, ignore_errors=True)
+    return {"codes": codes, "diagnostics": diagnostics, "wall_s": wall,
+            "frames_out_live": len(watch.outputs)}
+
+
+def read_estimate(path: Path, layout) -> dict[int, np.ndarray]:
+    """Image stamp -> estimated qpos, from /ego/pose/joint_states and /ego/pose/root."""
+    joints, roots = {}, {}
+    names = list(layout.joint_names)
+    for topic, stamp, value in rec.iter_messages(path, ["/ego/pose/joint_states",
+                                                        "/ego/pose/root"]):
+        if topic == "/ego/pose/root":
+            roots[stamp] = value
+        else:
+            order = [value["names"].index(n) for n in names]
+            joints[stamp] = np.asarray(value["position"])[order]
+    return {s: layout.compose_qpos(roots[s]["position"], roots[s]["quat_wxyz"], joints[s])
+            for s in sorted(set(joints) & set(roots))}
+
+
+def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
+    from ego_pose_ros.dataset.reader import read_take
+    from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.humanoid.model import load_model
+
+    model = load_model()
+    layout = JointLayout.from_model(model)
+    estimate = read_estimate(out / "estimate.mcap", layout)
+    physics = run["diagnostics"].get("physics_policy_node", {})
+    result = {"frames_out": len(estimate), "fall_resets": int(physics.get("fall_resets", -1)),
+              "mode": physics.get("mode", "unknown"), "exit_codes": run["codes"],
+              "wall_s": round(run["wall_s"], 2)}
+    topics = rec.list_topics(bag)
+    if rec.GT_JOINTS not in topics:
+        result["frames_in"] = sum(1 for _ in rec.iter_messages(
+            bag, [t for t in (rec.IMAGE, rec.IMAGE_COMPRESSED) if t in topics]))
+        return result
+    take = read_take(bag, layout, images=False)
+    result["frames_in"] = take.num_frames
+    stamps = [s for s in take.stamps_ns.tolist() if s in estimate]
+    if len(stamps) < 3:
+        raise RunError(f"only {len(stamps)} of {take.num_frames} frames were estimated: "
+                       "nothing to evaluate")
+    index = {s: i for i, s in enumerate(take.stamps_ns.tolist())}
+    est = np.stack([estimate[s] for s in stamps])
+    gt = take.qpos[[index[s] for s in stamps]]
+    metrics = evaluate_motion(model, layout, est, gt, 30.0)
+    table = aggregate([(take.action, {k: metrics[k] for k in METRIC_KEYS})])
+    for row in table.values():
+        row.pop("takes", None)
+        row.update({"frames_in": take.num_frames, "frames_out": len(estimate),
+                    "fall_resets": result["fall_resets"]})
+    result["metrics"] = table
+    result["action"] = take.action
+    result["gt_qpos"], result["est_qpos"], result["stamps"] = gt, est, stamps
+    return result
+
+
+def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
+                      height: int = 240) -> int:
+    """Estimate (left) beside ground truth (right), third-person camera following the truth."""
+    import mujoco
+
+    from ego_pose_ros.evaluation.video import write_video
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.scene.assemble import build_scene
+    from ego_pose_ros.scene.objects import SceneObject
+
+    info = rec.read_recording(bag, images=False)
+    objects = [SceneObject.from_description(o) for o in info.info.get("objects", [])]
+    scene, layout_objects = build_scene(objects)
+    layout = JointLayout.from_model(scene)
+    data = mujoco.MjData(scene)
+    index = {s: i for i, s in enumerate(info.gt_stamps_ns.tolist())}
+    scene.geom_rgba[scene.geom("ceiling").id, 3] = 0.0  # seen from above
+
+    def frames():
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.distance, cam.elevation, cam.azimuth = 4.0, -20.0, 135.0
+        with mujoco.Renderer(scene, height=height, width=width) as renderer:
+            for stamp, est, gt in zip(result["stamps"], result["est_qpos"], result["gt_qpos"]):
+                images = []
+                for q in (est, gt):
+                    data.qpos[:layout.nq] = q
+                    for name, adr in layout_objects.free_qpos.items():
+                        o = info.objects[name]
+                        data.qpos[adr:adr + 3] = o["position"][index[stamp]]
+                        data.qpos[adr + 3:adr + 7] = o["quat_wxyz"][index[stamp]]
+                    mujoco.mj_forward(scene, data)
+                    # from the room's centre side, so that no wall is in between
+                    cam.lookat[:] = [gt[0], gt[1], 0.9]
+                    cam.azimuth = float(np.degrees(np.arctan2(gt[1], gt[0])))
+                    renderer.update_scene(data, cam)
+                    images.append(renderer.render())
+                yield np.concatenate(images, axis=1)
+
+    return write_video(path, frames(), 30.0, (2 * width, height))
+
+
+def format_metrics(result: dict) -> str:
+    lines = [f"mode {result['mode']}: {result['frames_out']} of {result['frames_in']} frames "
+             f"estimated, {result['fall_resets']} fall resets, {result['wall_s']} s"]
+    if "metrics" in result:
+        lines.append(f"{'action':8s} " + " ".join(f"{k:>9s}" for k in METRIC_KEYS))
+        for action, row in result["metrics"].items():
+            lines.append(f"{action:8s} " + " ".join(f"{row[k]:9.3f}" for k in METRIC_KEYS))
+    return "\n".join(lines)
+
+
+def run(bag: Path | None, out: Path, rate: float, render: bool = True) -> dict:
+    bag = Path(bag) if bag else default_bag()
+    out = Path(out)
+    live = run_graph(bag, out, rate)
+    result = evaluate_run(bag, out, live)
+    summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
+    fd, tmp = tempfile.mkstemp(dir=out, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(summary.get("metrics", summary), f, indent=1)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, out / "metrics.json")
+    if render and "metrics" in result:
+        render_comparison(out / "estimate.mp4", bag, result)
+    return summary

@@ -1,0 +1,62 @@
+"""A small observer of a running graph, for the process that launches it (`ego_pose run`).
+
+It waits until the graph's publishers and subscriptions are in place, counts what arrives on
+chosen topics (and when, in wall-clock time), and reads the physics node's diagnostics.
+"""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+
+from ego_pose_ros.ros import convert, qos
+
+
+class GraphWatch:
+    def __init__(self, domain: int):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("ego_pose_run_watch", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.outputs: dict[int, float] = {}  # image stamp -> wall time of the estimate
+        self.diagnostics: dict[str, dict] = {}
+        self.node.create_subscription(JointState, "/ego/pose/joint_states", self._on_pose,
+                                      qos.RELIABLE)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
+
+    def _on_pose(self, msg: JointState) -> None:
+        self.outputs.setdefault(convert.stamp_to_ns(msg.header.stamp), time.monotonic())
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def wait_for(self, publishers: dict[str, int], subscribers: dict[str, int],
+                 timeout: float, alive=lambda: True) -> list[str]:
+        """Spin until each topic has its publishers and subscribers; returns what is still
+        missing when ``timeout`` ran out or ``alive()`` turned False."""
+        deadline = time.monotonic() + timeout
+        missing = []
+        while time.monotonic() < deadline and alive():
+            missing = [f"{t}: {self.node.count_publishers(t)}/{n} publishers"
+                       for t, n in publishers.items() if self.node.count_publishers(t) < n]
+            missing += [f"{t}: {self.node.count_subscribers(t)}/{n} subscribers"
+                        for t, n in subscribers.items() if self.node.count_subscribers(t) < n]
+            if not missing:
+                return []
+            self.spin(0.1)
+        return missing or ["a node exited"]
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
