@@ -2,7 +2,10 @@
 
 Per 30 Hz control step, SUBSTEPS physics steps of 1/450 s; at each, every hinge gets
 tau = kp (q_d - q) - kd qdot, clipped to its torque limit (gains and limits from the model's
-actuators). The root is not actuated: the humanoid must balance on its own, which PD
+actuators). The humanoid model carries kd as joint damping, which its implicitfast integrator
+treats implicitly (an explicit D term at 450 Hz is unstable for the light feet and hands);
+for those joints the actuator applies only the P term. A joint without model damping gets
+the D term explicitly. The root is not actuated: the humanoid must balance on its own, which PD
 tracking of a kinematic pose alone does not do for long. A fall (head below
 FALL_HEAD_HEIGHT_M, or the pelvis below FALL_PELVIS_HEIGHT_M) is reported so that the caller
 can reset, as the seed does.
@@ -30,6 +33,8 @@ class PDTracker:
         self.head = model.body("head").id
         self.pelvis = model.body("pelvis").id
         self.act = layout.actuator_of_joint
+        # the D term that the model's implicit joint damping does not already apply
+        self.kd_explicit = np.where(model.dof_damping[layout.joint_qvel] > 0, 0.0, layout.kd)
 
     @property
     def dt(self) -> float:
@@ -53,7 +58,7 @@ class PDTracker:
         for _ in range(self.substeps):
             q = d.qpos[L.joint_qpos]
             qd = d.qvel[L.joint_qvel]
-            d.ctrl[self.act] = np.clip(L.kp * (target_angles - q) - L.kd * qd, lo, hi)
+            d.ctrl[self.act] = np.clip(L.kp * (target_angles - q) - self.kd_explicit * qd, lo, hi)
             mujoco.mj_step(self.model, d)
         return self.fallen()
 

@@ -94,7 +94,11 @@ def build_mjcf(skeleton: BvhSkeleton) -> str:
     """The humanoid MJCF (a string) for a CMU-layout BVH rest skeleton."""
     root = ET.Element("mujoco", model="ego_pose_humanoid")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    ET.SubElement(root, "option", timestep=f"{spec.PHYSICS_TIMESTEP_S:.10f}")
+    # implicitfast integrates joint damping implicitly: the PD's D term lives in the joints'
+    # damping (kd), which an explicit step at 450 Hz cannot keep stable for light feet and
+    # hands (kd dt / inertia > 2); the actuators apply the P term.
+    ET.SubElement(root, "option", timestep=f"{spec.PHYSICS_TIMESTEP_S:.10f}",
+                  integrator="implicitfast")
     ET.SubElement(root, "size", nuser_actuator="2")
     visual = ET.SubElement(root, "visual")
     # Software rendering: no shadow map and no multisampling (DESIGN.md section 5).
@@ -103,8 +107,7 @@ def build_mjcf(skeleton: BvhSkeleton) -> str:
     ET.SubElement(visual, "headlight", ambient="0.4 0.4 0.4", diffuse="0.5 0.5 0.5")
 
     default = ET.SubElement(root, "default")
-    ET.SubElement(default, "joint", type="hinge", armature="0.01", damping="0",
-                  limited="true")
+    ET.SubElement(default, "joint", type="hinge", armature="0.01", limited="true")
     # Body geoms touch the floor and objects (conaffinity 1 there) but not each other.
     ET.SubElement(default, "geom", contype="1", conaffinity="0", condim="3",
                   friction="1 0.005 0.0001", rgba="0.75 0.6 0.5 1")
@@ -137,9 +140,9 @@ def build_mjcf(skeleton: BvhSkeleton) -> str:
             for axis in body.hinge_order:
                 lo, hi = np.radians(body.joint_range_deg(axis))
                 name = f"{body.name}_{axis}"
-                ET.SubElement(el, "joint", name=name, axis=_fmt(np.eye(3)["xyz".index(axis)]),
-                              range=_fmt([lo, hi]))
                 kp, kd = spec.gains(body)
+                ET.SubElement(el, "joint", name=name, axis=_fmt(np.eye(3)["xyz".index(axis)]),
+                              range=_fmt([lo, hi]), damping=_fmt(kd))
                 actuators.append((name, kp, kd))
         elements[body.name] = el
         _body_geoms(el, body, skeleton, children)

@@ -64,6 +64,9 @@ class KinematicNode(Node):
         self.estimator = KinematicEstimator.from_checkpoint(self.params.checkpoint or None,
                                                             self.layout)
         self.reference = MeanPoseReference(model, self.layout, self.estimator)
+        # the first call into torch is slow: make it now, not on the first frame
+        self.estimator.reset_root(np.zeros(2), 0.0)
+        self.estimator.step(np.zeros(self.estimator.cfg.flow_shape, np.float32))
         self.started = False
         self.last_ns = -1
         self.waiting: deque = deque(maxlen=MAX_WAITING)

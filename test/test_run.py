@@ -1,0 +1,75 @@
+"""`ego_pose run`: the whole graph as separate processes on a sample recording, headless."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ego_pose_ros.evaluation import run as R
+
+SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
+LOOSE_MPJPE_MM = 1500.0  # PoseReg dead-reckons and zero-residual PD falls: a loose bound
+
+
+def leftover_nodes() -> list[str]:
+    out = subprocess.run(["pgrep", "-af", "lib/ego_pose_ros/"], capture_output=True, text=True)
+    return [line for line in out.stdout.splitlines() if "pgrep" not in line]
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    summary = R.run(SAMPLE, out, rate=1.0, render=True)
+    return out, summary
+
+
+def test_every_node_exits_0_and_none_is_left(result):
+    out, summary = result
+    assert set(summary["exit_codes"]) == {"bag_player", "recorder", *R.NODES}
+    assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    assert not leftover_nodes()
+
+
+def test_an_estimate_for_almost_every_image_at_its_stamp(result):
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.humanoid.model import load_model
+    from ego_pose_ros.ros.recording import read_recording
+
+    out, summary = result
+    assert summary["frames_out"] >= 0.95 * summary["frames_in"], summary
+    layout = JointLayout.from_model(load_model())
+    estimate = R.read_estimate(out / "estimate.mcap", layout)
+    truth = read_recording(SAMPLE, images=False)
+    assert set(estimate) <= set(truth.image_stamps_ns.tolist())
+    q = np.stack(list(estimate.values()))
+    assert np.isfinite(q).all()
+
+
+def test_metrics_json_and_video(result):
+    out, summary = result
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) == {"push", "overall"}
+    for row in metrics.values():
+        assert set(row) >= {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "frames_in",
+                            "frames_out", "fall_resets"}
+        assert row["E_mpjpe"] < LOOSE_MPJPE_MM and row["fall_resets"] >= 0
+    assert summary["mode"] == "zero_residual"
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(out / "estimate.mp4"))
+    meta = next(reader)
+    assert meta["size"] == (640, 240)
+    assert sum(1 for _ in reader) == summary["frames_out"]
+
+
+def test_run_cli_refuses_a_bad_recording(tmp_path):
+    exe = Path(sys.executable).parent / "ego_pose"
+    run = subprocess.run([str(exe), "run", "--bag", str(tmp_path / "none"), "--out",
+                          str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and "does not exist" in run.stderr
+    assert not leftover_nodes()
