@@ -261,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_train_kinematic)
 
     p = verbs.add_parser(
-        "evaluate-kinematic", help="metrics of the kinematic regressor beside a mean-pose reference",
+        "evaluate-kinematic", help="kinematic regressor metrics beside a mean-pose reference",
         description="E_root, E_joint, E_vel, A_accel, E_mpjpe per action of PoseReg on a "
                     "split, beside the mean training pose carried along the VIO trajectory.")
     p.add_argument("--data", required=True, help="data set folder (with manifest.json)")

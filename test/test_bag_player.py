@@ -43,7 +43,7 @@ def stop(proc: subprocess.Popen) -> tuple[int, str]:
 
 
 def test_plays_every_topic_with_its_qos_and_exits_0():
-    domain = 40 + os.getpid() % 50
+    domain = 11
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -82,13 +82,13 @@ def test_plays_every_topic_with_its_qos_and_exits_0():
 
 
 def test_a_missing_recording_exits_2_with_a_reason(tmp_path):
-    proc = start(91, "-p", f"bag:={tmp_path / 'absent'}")
+    proc = start(12, "-p", f"bag:={tmp_path / 'absent'}")
     code, err = stop(proc)
     assert code == 2
     assert "does not exist; expected a rosbag2 directory" in err and "Traceback" not in err
 
 
 def test_a_bad_parameter_is_named():
-    proc = start(92, "-p", f"bag:={SAMPLE}", "-p", "rate:=-1.0")
+    proc = start(13, "-p", f"bag:={SAMPLE}", "-p", "rate:=-1.0")
     code, err = stop(proc)
     assert code == 2 and "rate must be >= 0.0" in err

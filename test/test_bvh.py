@@ -28,7 +28,8 @@ def test_bvh_rotations_compose_in_channel_order():
     i = clip.skeleton.index("rShldr")
     j = clip.skeleton.joints[i]
     z, x, y = clip.frames[100, j.channel_start:j.channel_start + 3]
-    expected = (Rotation.from_euler("z", z, degrees=True) * Rotation.from_euler("x", x, degrees=True)
+    expected = (Rotation.from_euler("z", z, degrees=True)
+                * Rotation.from_euler("x", x, degrees=True)
                 * Rotation.from_euler("y", y, degrees=True)).as_matrix()
     np.testing.assert_allclose(clip.local_rotations(i)[100].as_matrix(), expected, atol=1e-12)
 

@@ -21,7 +21,7 @@ SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0002"
 
 def test_flow_and_head_pose_for_every_image_at_its_stamp():
     truth = read_recording(SAMPLE, images=False)
-    domain = 20 + os.getpid() % 20
+    domain = 21
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node("listener", context=context)
@@ -38,7 +38,8 @@ def test_flow_and_head_pose_for_every_image_at_its_stamp():
         spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 20,
                    "camera_vio_node to advertise /ego/flow")
         player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=3.0",
-                       "-p", "start_delay:=1.0", "-p", "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
+                       "-p", "start_delay:=1.0", "-p",
+                       "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
         spin_until(executor, lambda: player.poll() is not None, 60, "bag_player to finish")
         code, err = wait_exit(player, 5)
         assert code == 0, err

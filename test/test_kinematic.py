@@ -125,7 +125,8 @@ def test_malformed_flow_input_is_refused(tiny_checkpoint, layout):
     _, out, _ = tiny_checkpoint
     est = KinematicEstimator.from_checkpoint(out, layout)
     est.reset_root([0.0, 0.0], 0.0)
-    with pytest.raises(ValueError, match=r"expected flow of shape \(2, 30, 40\), found \(30, 40\)"):
+    with pytest.raises(ValueError,
+                       match=r"expected flow of shape \(2, 30, 40\), found \(30, 40\)"):
         est.step(np.zeros((30, 40)))
     bad = np.zeros((2, 30, 40))
     bad[0, 3, 3] = np.nan

@@ -25,14 +25,15 @@ ROOT_BOUND_M = 3.0  # PoseReg dead-reckons the root: a loose bound over a 6.7 s 
 def test_kinematic_pose_for_the_images_with_their_stamps():
     truth = read_recording(SAMPLE, images=False)
     layout = JointLayout.from_model(load_model())
-    domain = 60 + os.getpid() % 20
+    domain = 31
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node("listener", context=context)
     joints, roots, contexts = {}, {}, {}
-    node.create_subscription(JointState, "/ego/kinematic/joint_states", lambda m: joints.setdefault(
-        convert.stamp_to_ns(m.header.stamp), convert.joint_state_to_arrays(
-            m, layout.joint_names)), qos.RELIABLE)
+    node.create_subscription(
+        JointState, "/ego/kinematic/joint_states", lambda m: joints.setdefault(
+            convert.stamp_to_ns(m.header.stamp), convert.joint_state_to_arrays(
+                m, layout.joint_names)), qos.RELIABLE)
     node.create_subscription(PoseStamped, "/ego/kinematic/root", lambda m: roots.setdefault(
         convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
     node.create_subscription(Image, "/ego/kinematic/context", lambda m: contexts.setdefault(
@@ -45,7 +46,8 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
         spin_until(executor, lambda: node.count_publishers("/ego/kinematic/root") > 0
                    and node.count_publishers("/ego/flow") > 0, 30, "the nodes to advertise")
         player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=2.0",
-                       "-p", "start_delay:=1.0", "-p", "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
+                       "-p", "start_delay:=1.0", "-p",
+                       "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
         spin_until(executor, lambda: player.poll() is not None, 90, "bag_player to finish")
         code, err = wait_exit(player, 5)
         assert code == 0, err

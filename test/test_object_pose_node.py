@@ -21,7 +21,7 @@ SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0000"
 @pytest.mark.parametrize("passthrough", [False, True])
 def test_chair_pose_from_its_marker_or_passed_through(passthrough):
     truth = read_recording(SAMPLE, images=False)
-    domain = (100 if passthrough else 120) + os.getpid() % 20
+    domain = 42 if passthrough else 41
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node("listener", context=context)

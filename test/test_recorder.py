@@ -18,7 +18,7 @@ SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_recording_survives_the_stop_signal(tmp_path, sig):
-    domain = (140 if sig == signal.SIGTERM else 160) + os.getpid() % 20
+    domain = 51 if sig == signal.SIGTERM else 52
     out = tmp_path / "rec"
     recorder = start("recorder", domain, "-p", f"output:={out}", "-p",
                      "topics:=/gt/*,/camera/camera_info,/take/info")
@@ -44,5 +44,5 @@ def test_recording_survives_the_stop_signal(tmp_path, sig):
 
 
 def test_an_existing_output_is_refused(tmp_path):
-    code, err = wait_exit(start("recorder", 181, "-p", f"output:={tmp_path}"), 30)
+    code, err = wait_exit(start("recorder", 53, "-p", f"output:={tmp_path}"), 30)
     assert code == 2 and "exists already" in err

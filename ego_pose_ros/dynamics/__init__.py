@@ -1,1 +1,1 @@
-"""The MuJoCo humanoid under control: PD tracking (the zero-residual controller), and later the policy."""
+"""The MuJoCo humanoid under control: PD tracking (the zero-residual controller)."""

@@ -12,6 +12,7 @@ error and on Ctrl-C.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -37,10 +38,24 @@ def default_bag() -> Path:
             return root / SAMPLE
     raise RunError(f"no shipped sample found ({SAMPLE} in the checkout or the install)")
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
+# The graph is up when every subscription exists; each publisher then still has to match
+# its subscribers before the first message, which under load takes up to about a second.
+MATCH_DELAY_S = 1.5
 
 
 class RunError(RuntimeError):
     pass
+
+
+_RUNS = itertools.count()
+DOMAINS = range(60, 102)  # ROS 2 domain ids up to 101 keep clear of ephemeral ports
+
+
+def next_domain() -> int:
+    """A domain id for the next run: never the same twice in a row from one process, so
+    that a new graph never sees the last one's departed participants (DDS keeps them in
+    its discovery data for a while)."""
+    return DOMAINS[(os.getpid() + 7 * next(_RUNS)) % len(DOMAINS)]
 
 
 def executable(name: str) -> str:
@@ -110,7 +125,7 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) ->
     for stale in (estimate_dir, out / "estimate.partial"):
         if stale.exists():
             shutil.rmtree(stale)
-    domain = 100 + os.getpid() % 100
+    domain = next_domain()
     graph = Graph(domain, out)
     watch = GraphWatch(domain)
     codes: dict[str, int] = {}
@@ -130,7 +145,7 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) ->
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
                            f"logs in {out}")
         player = graph.start("bag_player", "-p", f"bag:={bag}", "-p", f"rate:={rate}",
-                             "-p", "start_delay:=0.2", "-p",
+                             "-p", f"start_delay:={MATCH_DELAY_S}", "-p",
                              f"wait_for_subscribers:={images[0]},{rec.VIO}")
         while player.poll() is None:
             watch.spin(0.2)
@@ -173,7 +188,6 @@ def read_estimate(path: Path, layout) -> dict[int, np.ndarray]:
 
 
 def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
-    from ego_pose_ros.dataset.reader import read_take
     from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
     from ego_pose_ros.humanoid.layout import JointLayout
     from ego_pose_ros.humanoid.model import load_model
@@ -185,28 +199,29 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     result = {"frames_out": len(estimate), "fall_resets": int(physics.get("fall_resets", -1)),
               "mode": physics.get("mode", "unknown"), "exit_codes": run["codes"],
               "wall_s": round(run["wall_s"], 2)}
-    topics = rec.list_topics(bag)
-    if rec.GT_JOINTS not in topics:
-        result["frames_in"] = sum(1 for _ in rec.iter_messages(
-            bag, [t for t in (rec.IMAGE, rec.IMAGE_COMPRESSED) if t in topics]))
-        return result
-    take = read_take(bag, layout, images=False)
-    result["frames_in"] = take.num_frames
-    stamps = [s for s in take.stamps_ns.tolist() if s in estimate]
+    truth = rec.read_recording(bag, images=False)
+    result["frames_in"] = len(truth.image_stamps_ns)
+    if not len(truth.gt_stamps_ns):
+        return result  # no ground truth: nothing to score
+    order = [truth.joint_names.index(n) for n in layout.joint_names]
+    gt_all = layout.compose_qpos(truth.gt_root_position, truth.gt_root_quat_wxyz,
+                                 truth.gt_joint_position[:, order])
+    index = {s: i for i, s in enumerate(truth.gt_stamps_ns.tolist())}
+    stamps = [s for s in sorted(estimate) if s in index]
     if len(stamps) < 3:
-        raise RunError(f"only {len(stamps)} of {take.num_frames} frames were estimated: "
-                       "nothing to evaluate")
-    index = {s: i for i, s in enumerate(take.stamps_ns.tolist())}
+        raise RunError(f"only {len(stamps)} of {result['frames_in']} frames were estimated: "
+                       f"nothing to evaluate (the node logs in {out} say why)")
     est = np.stack([estimate[s] for s in stamps])
-    gt = take.qpos[[index[s] for s in stamps]]
+    gt = gt_all[[index[s] for s in stamps]]
     metrics = evaluate_motion(model, layout, est, gt, 30.0)
-    table = aggregate([(take.action, {k: metrics[k] for k in METRIC_KEYS})])
+    action = truth.info.get("action", "take")
+    table = aggregate([(action, {k: metrics[k] for k in METRIC_KEYS})])
     for row in table.values():
         row.pop("takes", None)
-        row.update({"frames_in": take.num_frames, "frames_out": len(estimate),
+        row.update({"frames_in": result["frames_in"], "frames_out": len(estimate),
                     "fall_resets": result["fall_resets"]})
     result["metrics"] = table
-    result["action"] = take.action
+    result["action"] = action
     result["gt_qpos"], result["est_qpos"], result["stamps"] = gt, est, stamps
     return result
 
@@ -237,7 +252,7 @@ def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
             for stamp, est, gt in zip(result["stamps"], result["est_qpos"], result["gt_qpos"]):
                 images = []
                 for q in (est, gt):
-                    data.qpos[:layout.nq] = q
+                    data.qpos[:len(q)] = q
                     for name, adr in layout_objects.free_qpos.items():
                         o = info.objects[name]
                         data.qpos[adr:adr + 3] = o["position"][index[stamp]]
@@ -256,6 +271,10 @@ def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
 def format_metrics(result: dict) -> str:
     lines = [f"mode {result['mode']}: {result['frames_out']} of {result['frames_in']} frames "
              f"estimated, {result['fall_resets']} fall resets, {result['wall_s']} s"]
+    failed = {n: c for n, c in result["exit_codes"].items() if c != 0}
+    if failed:
+        lines.append(f"warning: nodes that did not exit cleanly: {failed} (their logs are "
+                     "beside the estimate)")
     if "metrics" in result:
         lines.append(f"{'action':8s} " + " ".join(f"{k:>9s}" for k in METRIC_KEYS))
         for action, row in result["metrics"].items():

@@ -53,7 +53,8 @@ class JointLayout:
         def jid(name: str) -> int:
             i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
             if i < 0:
-                raise ValueError(f"the model has no joint {name!r}: expected the ego_pose humanoid")
+                raise ValueError(f"the model has no joint {name!r}: expected the ego_pose "
+                                 "humanoid")
             return i
 
         def bid(name: str) -> int:

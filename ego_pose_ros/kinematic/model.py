@@ -50,8 +50,8 @@ class PoseRegNet(nn.Module):
     def forward(self, flow: torch.Tensor, state=None):
         """flow (B, T, C, H, W) -> z (B, T, D), phi (B, T, hidden), LSTM state."""
         if flow.ndim != 5 or tuple(flow.shape[2:]) != self.cfg.flow_shape:
-            raise ValueError(f"expected flow of shape (B, T, {', '.join(map(str, self.cfg.flow_shape))}), "
-                             f"found {tuple(flow.shape)}")
+            shape = ", ".join(map(str, self.cfg.flow_shape))
+            raise ValueError(f"expected flow of shape (B, T, {shape}), found {tuple(flow.shape)}")
         B, T = flow.shape[:2]
         feat = self.project(self.cnn(flow.reshape(B * T, *self.cfg.flow_shape)))
         phi, state = self.lstm(feat.reshape(B, T, -1), state)

@@ -234,7 +234,8 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
         if step % config.eval_every == 0 or step == 1:
             curves["test_step"].append(step)
             curves["test_loss"].append(test_loss(net, test_split, flow_scale, z_mean, z_std))
-            bar.set_postfix(train=f"{float(loss.detach()):.3f}", test=f"{curves['test_loss'][-1]:.3f}")
+            bar.set_postfix(train=f"{float(loss.detach()):.3f}",
+                            test=f"{curves['test_loss'][-1]:.3f}")
         if step % config.checkpoint_every == 0:
             elapsed = time.perf_counter() - start
             ckpt.save(out, payload_now())

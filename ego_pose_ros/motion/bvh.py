@@ -212,7 +212,8 @@ def read_bvh(path: str | Path) -> BvhClip:
     _parse_joint(lines, skel, tokens[1], -1, 0)
     root = skel.joints[0]
     if not all(c in root.channels for c in POSITION_CHANNELS):
-        raise BvhError(path, None, f"the root must have X/Y/Z position channels, has {root.channels}")
+        raise BvhError(path, None, f"the root must have X/Y/Z position channels, has "
+                                   f"{root.channels}")
 
     tokens = lines.next_tokens("MOTION")
     if tokens != ["MOTION"]:

@@ -30,10 +30,10 @@ from ego_pose_ros.motion.motion import Defect, Motion
 
 STANCE_WINDOW_S = 1.0  # a walking foot lands at least once a second
 PENETRATION_REPORT_M = 0.01
-FLOOR_FIT_MIN_EXTENT_M = 1.0
+FLOOR_FIT_MIN_EXTENT_M = 1.0  # fit the floor only over a walk of at least this length
 BACKTRACK_SPEED_M_S = 0.2
 BACKTRACK_MAX_FRACTION = 0.05
-ARM_JOINTS = ["rShldr", "lShldr", "rForeArm", "lForeArm"]  # fit the floor only over a walk of at least this length
+ARM_JOINTS = ["rShldr", "lShldr", "rForeArm", "lForeArm"]  # straight out in the T-pose
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,8 @@ class RetargetConfig:
         except (OSError, yaml.YAMLError) as exc:
             raise ValueError(f"{path}: cannot read the retargeting config: {exc}") from exc
         if not isinstance(raw, dict):
-            raise ValueError(f"{path}: expected a mapping of parameters, found {type(raw).__name__}")
+            raise ValueError(f"{path}: expected a mapping of parameters, found "
+                             f"{type(raw).__name__}")
         known = {f.name: f.type for f in fields(cls)}
         unknown = sorted(set(raw) - set(known))
         if unknown:
@@ -160,7 +161,8 @@ def retarget_clip(clip: BvhClip, model: mujoco.MjModel | None = None,
                               "kept: every frame is treated as motion"))
 
     # Jumps out of a dropped rest frame belong to it, not to the motion.
-    jumps = [d for d in validate.root_jumps(clip, units, config.max_root_speed_m_s) if d.frames[0] >= first]
+    jumps = [d for d in validate.root_jumps(clip, units, config.max_root_speed_m_s)
+             if d.frames[0] >= first]
     pose_jumps, flips = validate.pose_jumps_and_flips(clip, kept_joints[1:],
                                                      config.max_joint_speed_deg_s)
     pose_jumps = [d for d in pose_jumps if d.frames[0] >= first]

@@ -68,8 +68,8 @@ class CameraVioNode(Node):
         self.counts = {"images": 0, "published": 0, "skipped": 0, "malformed": 0,
                        "no_vio": 0}
         self.diag = Diagnostics(self)
-        self.flow_pub = self.create_publisher(Image, "/ego/flow", qos.SENSOR)
-        self.head_pub = self.create_publisher(PoseStamped, "/ego/head/pose", qos.RELIABLE)
+        self.flow_pub = self.create_publisher(Image, "/ego/flow", qos.PIPELINE)
+        self.head_pub = self.create_publisher(PoseStamped, "/ego/head/pose", qos.PIPELINE)
         self.create_subscription(Image, "/camera/image_raw", self.on_image, qos.SENSOR)
         self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
                                  self.on_image, qos.SENSOR)

@@ -2,9 +2,10 @@
 
 Subscribes:
   /ego/flow (sensor_msgs/Image 32FC2, from camera_vio_node)  [sensor-data QoS]
-  /ego/head/pose (geometry_msgs/PoseStamped, world)  [reliable]: the first one places the
-      root (the mean training pose's head camera put at the VIO camera pose); later ones
-      are not used by PoseReg, which integrates its own velocities, as in the seed
+  /ego/head/pose (geometry_msgs/PoseStamped, world)  [reliable]: the first one received
+      places the root at the first frame (the mean training pose's head camera put at the
+      VIO camera pose); later ones are not used by PoseReg, which integrates its own
+      velocities, as in the seed
 Publishes, stamped with the flow's (= the image's) stamp  [reliable]:
   /ego/kinematic/joint_states (sensor_msgs/JointState: the 54 hinge angles, rad, and
       velocities, rad/s, in the humanoid's order)
@@ -14,7 +15,7 @@ Publishes, stamped with the flow's (= the image's) stamp  [reliable]:
 Parameters:
   checkpoint (string, "")  the regressor checkpoint; empty: the shipped one
   threads (int, 1)         torch CPU threads (the network is small: one is fastest)
-Flow that arrives before the first head pose waits for it (up to 30 frames); flow with a
+Flow that arrives before the first head pose waits for it (up to 90 frames); flow with a
 stamp not after the last one, or of the wrong shape, is skipped with a warning.
 """
 
@@ -40,7 +41,7 @@ from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
 from ego_pose_ros.ros.params import declare
 
-MAX_WAITING = 30
+MAX_WAITING = 90  # flows kept while waiting for the first head pose (3 s)
 
 
 @dataclass(frozen=True)
@@ -73,11 +74,11 @@ class KinematicNode(Node):
         self.counts = {"flow": 0, "published": 0, "skipped": 0, "malformed": 0}
         self.diag = Diagnostics(self)
         self.joints_pub = self.create_publisher(JointState, "/ego/kinematic/joint_states",
-                                                qos.RELIABLE)
-        self.root_pub = self.create_publisher(PoseStamped, "/ego/kinematic/root", qos.RELIABLE)
-        self.context_pub = self.create_publisher(Image, "/ego/kinematic/context", qos.RELIABLE)
-        self.create_subscription(Image, "/ego/flow", self.on_flow, qos.SENSOR)
-        self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.RELIABLE)
+                                                qos.PIPELINE)
+        self.root_pub = self.create_publisher(PoseStamped, "/ego/kinematic/root", qos.PIPELINE)
+        self.context_pub = self.create_publisher(Image, "/ego/kinematic/context", qos.PIPELINE)
+        self.create_subscription(Image, "/ego/flow", self.on_flow, qos.PIPELINE)
+        self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.PIPELINE)
         self.get_logger().info("kinematic_node ready (PoseReg, "
                                f"{self.estimator.payload['step']} training steps)")
 
@@ -94,11 +95,11 @@ class KinematicNode(Node):
         start = self.reference.estimate(pos[None], quat[None])[0]
         self.estimator.reset(start)
         self.started = True
-        stamp = convert.stamp_to_ns(msg.header.stamp)
+        # flows that came before it (its own message may have been published before this
+        # subscription matched) start from this root too: a few frames' head motion
         while self.waiting:
             s, grid = self.waiting.popleft()
-            if s >= stamp:
-                self.process(s, grid)
+            self.process(s, grid)
 
     def on_flow(self, msg: Image) -> None:
         self.counts["flow"] += 1

@@ -72,7 +72,7 @@ class ObjectPoseNode(Node):
                                      self.on_image, qos.SENSOR)
             self.create_subscription(CameraInfo, "/camera/camera_info", self.on_camera,
                                      qos.SENSOR)
-            self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.RELIABLE)
+            self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.PIPELINE)
 
     def _warn(self, what: str, exc) -> None:
         self.counts["malformed"] += 1
@@ -91,11 +91,11 @@ class ObjectPoseNode(Node):
         self.tracker = ObjectTracker(models)
         for m in models:
             topic = f"/ego/objects/{m.object_name}/pose"
-            self.pubs[m.object_name] = self.create_publisher(PoseStamped, topic, qos.RELIABLE)
+            self.pubs[m.object_name] = self.create_publisher(PoseStamped, topic, qos.PIPELINE)
             if self.params.passthrough:
                 self.create_subscription(
                     PoseStamped, f"/gt/objects/{m.object_name}/pose",
-                    lambda msg, name=m.object_name: self.pubs[name].publish(msg), qos.RELIABLE)
+                    lambda msg, name=m.object_name: self.pubs[name].publish(msg), qos.PIPELINE)
         self.get_logger().info(f"tracking {[m.object_name for m in models]}")
 
     def on_info(self, msg: String) -> None:

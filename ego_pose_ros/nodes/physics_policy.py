@@ -78,15 +78,15 @@ class PhysicsPolicyNode(Node):
         self.step_ms: list[float] = []
         self.diag = Diagnostics(self)
         self.diag.values["mode"] = self.params.mode
-        self.joints_pub = self.create_publisher(JointState, "/ego/pose/joint_states", qos.RELIABLE)
-        self.root_pub = self.create_publisher(PoseStamped, "/ego/pose/root", qos.RELIABLE)
-        self.bodies_pub = self.create_publisher(PoseArray, "/ego/pose/bodies", qos.RELIABLE)
+        self.joints_pub = self.create_publisher(JointState, "/ego/pose/joint_states", qos.PIPELINE)
+        self.root_pub = self.create_publisher(PoseStamped, "/ego/pose/root", qos.PIPELINE)
+        self.bodies_pub = self.create_publisher(PoseArray, "/ego/pose/bodies", qos.PIPELINE)
         self.skeleton_pub = self.create_publisher(MarkerArray, "/ego/pose/skeleton",
-                                                  qos.RELIABLE)
+                                                  qos.PIPELINE)
         self.sim_object_pubs: dict[str, object] = {}
         self.create_subscription(JointState, "/ego/kinematic/joint_states", self.on_joints,
-                                 qos.RELIABLE)
-        self.create_subscription(PoseStamped, "/ego/kinematic/root", self.on_root, qos.RELIABLE)
+                                 qos.PIPELINE)
+        self.create_subscription(PoseStamped, "/ego/kinematic/root", self.on_root, qos.PIPELINE)
         self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
         self.parents = [int(self.humanoid.body_parentid[b]) for b in self.layout.body_ids]
         self.get_logger().info(f"physics_policy_node in mode {self.params.mode}")
@@ -103,9 +103,9 @@ class PhysicsPolicyNode(Node):
             return
         for obj in self.objects:
             self.create_subscription(PoseStamped, f"/ego/objects/{obj.name}/pose",
-                                     lambda m, n=obj.name: self.on_object(n, m), qos.RELIABLE)
+                                     lambda m, n=obj.name: self.on_object(n, m), qos.PIPELINE)
             self.sim_object_pubs[obj.name] = self.create_publisher(
-                PoseStamped, f"/ego/sim/objects/{obj.name}/pose", qos.RELIABLE)
+                PoseStamped, f"/ego/sim/objects/{obj.name}/pose", qos.PIPELINE)
         self.tracker = None  # rebuild the scene with them at the next frame
 
     def on_object(self, name: str, msg: PoseStamped) -> None:
