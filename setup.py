@@ -41,6 +41,7 @@ setup(
         "imageio-ffmpeg>=0.5",
         "pyyaml>=6.0",
         "tqdm>=4.66",
+        "matplotlib>=3.8",
     ],
     zip_safe=False,
     maintainer="ego_pose_ros developers",

@@ -1,8 +1,15 @@
-"""Starting node executables as `ros2 run` would, on a private domain, and stopping them."""
+"""Starting node executables as `ros2 run` would, on a private domain, and stopping them.
+
+Where `ros2` is on PATH (a ROS 2 install, or ros2cli installed from its sources), nodes are
+started with `ros2 run ego_pose_ros <name>` itself; otherwise the executable it would start,
+<prefix>/lib/ego_pose_ros/<name>, is started directly. Each runs in its own process group,
+and SIGINT goes to the group (ros2 run does not forward signals to the node).
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,7 +27,9 @@ def node_env(domain: int) -> dict:
 
 def start(name: str, domain: int, *ros_args: str) -> subprocess.Popen:
     """The executable `ros2 run ego_pose_ros <name>` starts, in its own process group."""
-    args = [str(LIB / name)] + (["--ros-args", *ros_args] if ros_args else [])
+    ros2 = shutil.which("ros2", path=node_env(domain)["PATH"])
+    exe = [ros2, "run", "ego_pose_ros", name] if ros2 else [str(LIB / name)]
+    args = exe + (["--ros-args", *ros_args] if ros_args else [])
     return subprocess.Popen(args, env=node_env(domain), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 

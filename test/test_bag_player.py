@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -18,28 +15,19 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import CameraInfo  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
+import graph  # noqa: E402
 from ego_pose_ros.ros import qos  # noqa: E402
 
-EXE = Path(sys.prefix) / "lib" / "ego_pose_ros" / "bag_player"
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
 FRAMES = 180
 
 
-def start(domain: int, *ros_args: str) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PATH=f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}")
-    return subprocess.Popen([str(EXE), "--ros-args", *ros_args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+def start(domain: int, *ros_args: str):
+    return graph.start("bag_player", domain, *ros_args)
 
 
-def stop(proc: subprocess.Popen) -> tuple[int, str]:
-    try:
-        out, err = proc.communicate(timeout=30)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
-    return proc.returncode, err
+def stop(proc) -> tuple[int, str]:
+    return graph.wait_exit(proc, 30)
 
 
 def test_plays_every_topic_with_its_qos_and_exits_0():
@@ -58,7 +46,8 @@ def test_plays_every_topic_with_its_qos_and_exits_0():
     node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(m), 10)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=4.0", "-p", "start_delay:=1.5")
+    proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=4.0", "-p", "start_delay:=1.0",
+                 "-p", "wait_for_subscribers:=/gt/root,/camera/camera_info")
     deadline = time.monotonic() + 60
     try:
         while time.monotonic() < deadline and proc.poll() is None:

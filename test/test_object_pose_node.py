@@ -30,16 +30,17 @@ def test_chair_pose_from_its_marker_or_passed_through(passthrough):
         convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    procs = {"camera_vio_node": start("camera_vio_node", domain),
-             "object_pose_node": start("object_pose_node", domain, "-p",
+    procs = {"object_pose_node": start("object_pose_node", domain, "-p",
                                        f"passthrough:={str(passthrough).lower()}")}
+    if not passthrough:  # detection needs the head pose; passing through needs nothing else
+        procs["camera_vio_node"] = start("camera_vio_node", domain)
     try:
-        spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 30,
-                   "camera_vio_node to start")
-        rate = "3.0" if passthrough else "0.7"  # detection needs every image it can get
+        spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0 if not passthrough
+                   else node.count_subscribers("/take/info") > 0, 30, "the nodes to start")
+        rate = "2.0" if passthrough else "0.7"  # detection needs every image it can get
+        needed = "/gt/objects/chair/pose" if passthrough else "/camera/image_raw/compressed"
         player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", f"rate:={rate}",
-                       "-p", "start_delay:=1.0", "-p",
-                       "wait_for_subscribers:=/camera/image_raw/compressed,/take/info")
+                       "-p", "start_delay:=1.5", "-p", f"wait_for_subscribers:={needed}")
         spin_until(executor, lambda: player.poll() is not None, 60, "bag_player to finish")
         assert wait_exit(player, 5)[0] == 0
         want = 0.95 * len(truth.image_stamps_ns) if passthrough else 5

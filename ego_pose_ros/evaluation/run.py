@@ -144,13 +144,17 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) ->
         if missing:
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
                            f"logs in {out}")
+        inputs = [*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO]
         player = graph.start("bag_player", "-p", f"bag:={bag}", "-p", f"rate:={rate}",
+                             "-p", f"topics:={','.join(t for t in inputs if t in topics)}",
                              "-p", f"start_delay:={MATCH_DELAY_S}", "-p",
                              f"wait_for_subscribers:={images[0]},{rec.VIO}")
+        t_play = time.monotonic()
         while player.poll() is None:
-            watch.spin(0.2)
+            watch.spin(0.05)
             if graph.dead():
                 break
+        playback_s = time.monotonic() - t_play
         # let the last frames through the graph: until no estimate arrives for 1.5 s
         last = len(watch.outputs)
         idle_since = time.monotonic()
@@ -168,8 +172,10 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) ->
         raise RunError(f"the recorder wrote no estimate (exit codes {codes}); logs in {out}")
     os.replace(mcap, out / "estimate.mcap")
     shutil.rmtree(estimate_dir, ignore_errors=True)
+    latency = watch.latencies_ms()
     return {"codes": codes, "diagnostics": diagnostics, "wall_s": wall,
-            "frames_out_live": len(watch.outputs)}
+            "frames_out_live": len(watch.outputs), "latency_ms": latency,
+            "playback_s": playback_s}
 
 
 def read_estimate(path: Path, layout) -> dict[int, np.ndarray]:
@@ -196,9 +202,14 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     layout = JointLayout.from_model(model)
     estimate = read_estimate(out / "estimate.mcap", layout)
     physics = run["diagnostics"].get("physics_policy_node", {})
+    latency = np.array(run.get("latency_ms", []))
     result = {"frames_out": len(estimate), "fall_resets": int(physics.get("fall_resets", -1)),
               "mode": physics.get("mode", "unknown"), "exit_codes": run["codes"],
-              "wall_s": round(run["wall_s"], 2)}
+              "wall_s": round(run["wall_s"], 2),
+              "latency_ms_p50": round(float(np.percentile(latency, 50)), 2) if latency.size
+              else None,
+              "latency_ms_p95": round(float(np.percentile(latency, 95)), 2) if latency.size
+              else None}
     truth = rec.read_recording(bag, images=False)
     result["frames_in"] = len(truth.image_stamps_ns)
     if not len(truth.gt_stamps_ns):
@@ -270,7 +281,9 @@ def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
 
 def format_metrics(result: dict) -> str:
     lines = [f"mode {result['mode']}: {result['frames_out']} of {result['frames_in']} frames "
-             f"estimated, {result['fall_resets']} fall resets, {result['wall_s']} s"]
+             f"estimated, {result['fall_resets']} fall resets, {result['wall_s']} s; "
+             f"image-to-skeleton latency p50 {result['latency_ms_p50']} ms, "
+             f"p95 {result['latency_ms_p95']} ms"]
     failed = {n: c for n, c in result["exit_codes"].items() if c != 0}
     if failed:
         lines.append(f"warning: nodes that did not exit cleanly: {failed} (their logs are "

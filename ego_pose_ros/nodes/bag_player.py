@@ -11,10 +11,13 @@ Parameters:
   start_offset (double, 0.0)    seconds of the recording to skip
   topics (string, "")           comma-separated topics to play; empty plays all
   publish_clock (bool, true)    publish /clock (rosgraph_msgs/Clock) with the bag time
-  start_delay (double, 0.5)     seconds to wait before playing, for subscribers to connect
   wait_for_subscribers (string, "")  comma-separated topics that must each have a
-                                subscriber before playing (after start_delay)
+                                subscriber before playing
   wait_timeout_s (double, 30.0) how long to wait for them; then play anyway, with a warning
+  start_delay (double, 0.5)     seconds to wait after that, for every publisher downstream
+                                to match its subscribers
+Transient-local topics (/take/info) are published first, before waiting: nodes that learn
+from them what to subscribe to (object names) can do so before the playback starts.
 
 Publishes: the recording's topics; /clock. The node exits with code 0 when the recording has
 played (never with loop), 2 when the recording cannot be read.
@@ -104,11 +107,23 @@ class BagPlayer(Node):
             self.get_logger().warning(f"no subscriber on {wanted} after "
                                       f"{self.params.wait_timeout_s} s: playing anyway")
 
+    def publish_latched(self) -> None:
+        """Publish the transient-local topics' messages now, ahead of the playback."""
+        latched = [c for c in self.connections if c.topic in qos.LATCHED_TOPICS]
+        for conn, stamp, raw in self.reader.messages(connections=latched):
+            self.publishers_[conn.topic].publish(bytes(raw))
+            self.played += 1
+        self.latched_done = {c.topic for c in latched}
+
     def play_once(self) -> None:
         start_ns = self.reader.start_time + int(self.params.start_offset * 1e9)
         wall0 = time.perf_counter()
+        skip = getattr(self, "latched_done", set())
+        self.latched_done = set()  # a loop plays them again
         for conn, stamp, raw in self.reader.messages(connections=self.connections,
                                                      start=start_ns):
+            if conn.topic in skip:
+                continue
             if self.params.rate > 0.0:
                 due = wall0 + (stamp - start_ns) / 1e9 / self.params.rate
                 wait = due - time.perf_counter()
@@ -136,8 +151,9 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         node = BagPlayer()
-        time.sleep(node.params.start_delay)
+        node.publish_latched()
         node.wait_for_subscribers()
+        time.sleep(node.params.start_delay)
         while True:
             node.play_once()
             if not node.params.loop:

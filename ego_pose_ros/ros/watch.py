@@ -10,7 +10,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import CompressedImage, Image, JointState
 
 from ego_pose_ros.ros import convert, qos
 
@@ -23,10 +23,22 @@ class GraphWatch:
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.outputs: dict[int, float] = {}  # image stamp -> wall time of the estimate
+        self.inputs: dict[int, float] = {}  # image stamp -> wall time the image arrived
         self.diagnostics: dict[str, dict] = {}
         self.node.create_subscription(JointState, "/ego/pose/joint_states", self._on_pose,
                                       qos.RELIABLE)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
+        for cls, topic in ((Image, "/camera/image_raw"),
+                           (CompressedImage, "/camera/image_raw/compressed")):
+            self.node.create_subscription(cls, topic, self._on_image, qos.SENSOR)
+
+    def _on_image(self, msg) -> None:
+        self.inputs.setdefault(convert.stamp_to_ns(msg.header.stamp), time.monotonic())
+
+    def latencies_ms(self) -> list[float]:
+        """Image arrival to estimate arrival, here, for the frames seen at both ends."""
+        return [(self.outputs[s] - self.inputs[s]) * 1000.0 for s in self.outputs
+                if s in self.inputs]
 
     def _on_pose(self, msg: JointState) -> None:
         self.outputs.setdefault(convert.stamp_to_ns(msg.header.stamp), time.monotonic())
