@@ -77,7 +77,7 @@ def test_a_node_killed_mid_run(tmp_path):
         pid = None
         while time.monotonic() < deadline and pid is None:  # wait for playback to start
             log = out / "bag_player.log"
-            if log.exists() and "playing" in log.read_text():
+            if log.exists() and " at rate " in log.read_text():
                 time.sleep(2.0)
                 found = subprocess.run(["pgrep", "-f", "lib/ego_pose_ros/kinematic_node"],
                                        capture_output=True, text=True).stdout.split()

@@ -90,8 +90,6 @@ class BagPlayer(Node):
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) \
             if self.params.publish_clock else None
         self.played = 0
-        self.get_logger().info(f"playing {self.path} ({len(self.publishers_)} topics) at rate "
-                               f"{self.params.rate or 'as fast as possible'}")
 
     def wait_for_subscribers(self) -> None:
         wanted = [t.strip() for t in self.params.wait_for_subscribers.split(",") if t.strip()]
@@ -154,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         node.publish_latched()
         node.wait_for_subscribers()
         time.sleep(node.params.start_delay)
+        node.get_logger().info(f"playing {node.path} ({len(node.publishers_)} topics) at rate "
+                               f"{node.params.rate or 'as fast as possible'}")
         while True:
             node.play_once()
             if not node.params.loop:

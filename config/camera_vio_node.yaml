@@ -1,0 +1,6 @@
+# ros2 run ego_pose_ros camera_vio_node --ros-args --params-file config/camera_vio_node.yaml
+camera_vio_node:
+  ros__parameters:
+    flow_cell: 4
+    max_vio_gap_s: 0.1
+    vio_wait_s: 0.5

@@ -1,0 +1,45 @@
+"""Every node starts from its parameter file in config/ (`--ros-args --params-file`)."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from graph import start, stop, wait_exit
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+NODES = ["camera_vio_node", "kinematic_node", "object_pose_node", "physics_policy_node"]
+
+
+@pytest.mark.parametrize("node", NODES)
+def test_node_runs_on_its_config(node):
+    proc = start(node, 71 + NODES.index(node), "--params-file", str(CONFIG / f"{node}.yaml"))
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):  # still running: it took its file
+            proc.wait(timeout=6)
+    finally:
+        code, err = stop(proc)
+    assert code == 0, err
+
+
+def test_bag_player_and_recorder_configs(tmp_path):
+    rec = start("recorder", 76, "--params-file", str(CONFIG / "recorder.yaml"), "-p",
+                f"output:={tmp_path / 'rec'}")
+    player = start("bag_player", 76, "--params-file", str(CONFIG / "bag_player.yaml"), "-p",
+                   f"bag:={CONFIG.parent / 'bags' / 'samples' / 'take_0002'}", "-p", "rate:=0.0")
+    code, err = wait_exit(player, 60)
+    assert code == 0, err
+    code, err = stop(rec)
+    assert code == 0 and (tmp_path / "rec" / "metadata.yaml").is_file(), err
+
+
+def test_invalid_and_wrongly_typed_parameters_are_refused():
+    config = str(CONFIG / "camera_vio_node.yaml")
+    code, err = wait_exit(start("camera_vio_node", 77, "--params-file", config, "-p",
+                                "flow_cell:=0"), 30)
+    assert code == 2 and "flow_cell must be >= 1" in err
+    code, err = wait_exit(start("camera_vio_node", 78, "--params-file", config, "-p",
+                                "max_vio_gap_s:=1"), 30)  # an integer where a double belongs
+    assert code == 2 and "max_vio_gap_s" in err
