@@ -278,7 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "OUT/estimate.mp4. Without --bag: the shipped sample.")
     p.add_argument("--bag", help="recording (default: bags/samples/take_0000)")
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
-    p.add_argument("--rate", type=float, default=1.0, help="playback rate (default 1.0)")
+    p.add_argument("--rate", type=float, default=1.0,
+                   help="playback rate (default 1.0); 0: as fast as the graph keeps up")
     p.add_argument("--policy", help="policy checkpoint (none exists yet)")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
     p.set_defaults(func=_run)

@@ -73,3 +73,10 @@ def test_run_cli_refuses_a_bad_recording(tmp_path):
                           str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
     assert run.returncode == 2 and "does not exist" in run.stderr
     assert not leftover_nodes()
+
+
+def test_as_fast_as_the_graph_keeps_up_drops_no_frame(tmp_path):
+    summary = R.run(SAMPLE, tmp_path, rate=0.0, render=False)
+    assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    assert summary["frames_out"] >= 0.95 * summary["frames_in"], summary
+    assert summary["realtime_factor"] > 1.0  # faster than the recording, and paced

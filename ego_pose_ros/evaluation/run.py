@@ -145,16 +145,15 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) ->
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
                            f"logs in {out}")
         inputs = [*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO]
-        player = graph.start("bag_player", "-p", f"bag:={bag}", "-p", f"rate:={rate}",
+        pace = ["-p", "pace_topic:=/ego/pose/joint_states"] if rate == 0.0 else []
+        player = graph.start("bag_player", *pace, "-p", f"bag:={bag}", "-p", f"rate:={rate}",
                              "-p", f"topics:={','.join(t for t in inputs if t in topics)}",
                              "-p", f"start_delay:={MATCH_DELAY_S}", "-p",
                              f"wait_for_subscribers:={images[0]},{rec.VIO}")
-        t_play = time.monotonic()
         while player.poll() is None:
             watch.spin(0.05)
             if graph.dead():
                 break
-        playback_s = time.monotonic() - t_play
         # let the last frames through the graph: until no estimate arrives for 1.5 s
         last = len(watch.outputs)
         idle_since = time.monotonic()
@@ -173,9 +172,15 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) ->
     os.replace(mcap, out / "estimate.mcap")
     shutil.rmtree(estimate_dir, ignore_errors=True)
     latency = watch.latencies_ms()
+    # real-time factor: recording time covered by the estimates over the wall time they took
+    out_stamps = sorted(watch.outputs)
+    realtime_factor = None
+    if len(out_stamps) > 10:
+        wall_span = watch.outputs[out_stamps[-1]] - watch.outputs[out_stamps[0]]
+        realtime_factor = (out_stamps[-1] - out_stamps[0]) / 1e9 / max(wall_span, 1e-9)
     return {"codes": codes, "diagnostics": diagnostics, "wall_s": wall,
             "frames_out_live": len(watch.outputs), "latency_ms": latency,
-            "playback_s": playback_s}
+            "realtime_factor": realtime_factor}
 
 
 def read_estimate(path: Path, layout) -> dict[int, np.ndarray]:
@@ -212,6 +217,8 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
               else None}
     truth = rec.read_recording(bag, images=False)
     result["frames_in"] = len(truth.image_stamps_ns)
+    if run.get("realtime_factor"):
+        result["realtime_factor"] = round(run["realtime_factor"], 2)
     if not len(truth.gt_stamps_ns):
         return result  # no ground truth: nothing to score
     order = [truth.joint_names.index(n) for n in layout.joint_names]
@@ -283,7 +290,8 @@ def format_metrics(result: dict) -> str:
     lines = [f"mode {result['mode']}: {result['frames_out']} of {result['frames_in']} frames "
              f"estimated, {result['fall_resets']} fall resets, {result['wall_s']} s; "
              f"image-to-skeleton latency p50 {result['latency_ms_p50']} ms, "
-             f"p95 {result['latency_ms_p95']} ms"]
+             f"p95 {result['latency_ms_p95']} ms; playback at "
+             f"{result.get('realtime_factor', '?')}x real time"]
     failed = {n: c for n, c in result["exit_codes"].items() if c != 0}
     if failed:
         lines.append(f"warning: nodes that did not exit cleanly: {failed} (their logs are "

@@ -6,7 +6,15 @@ the package's choice for that topic (ego_pose_ros.ros.qos).
 
 Parameters:
   bag (string, required)        the recording
-  rate (double, 1.0)            playback speed; 0.0 plays as fast as possible
+  rate (double, 1.0)            playback speed; 0.0 plays as fast as possible or, with
+                                pace_topic, as fast as the graph keeps up
+  pace_topic (string, "")       a topic of the graph's output (e.g. /ego/pose/joint_states):
+                                an image is published only while fewer than max_in_flight
+                                images are still without an output message
+  pace_type (string, "sensor_msgs/msg/JointState")  its message type
+  max_in_flight (int, 2)        images ahead of the graph's output
+  pace_timeout_s (double, 2.0)  give up waiting for one output after this long (a frame the
+                                graph dropped), with a warning
   loop (bool, false)            start again at the end
   start_offset (double, 0.0)    seconds of the recording to skip
   topics (string, "")           comma-separated topics to play; empty plays all
@@ -43,6 +51,9 @@ from ego_pose_ros.ros.recording import open_reader
 from ego_pose_ros.ros.params import declare
 
 
+IMAGE_TOPICS = ("/camera/image_raw", "/camera/image_raw/compressed")
+
+
 @dataclass(frozen=True)
 class Params:
     bag: str = ""
@@ -54,6 +65,10 @@ class Params:
     start_delay: float = 0.5
     wait_for_subscribers: str = ""
     wait_timeout_s: float = 30.0
+    pace_topic: str = ""
+    pace_type: str = "sensor_msgs/msg/JointState"
+    max_in_flight: int = 2
+    pace_timeout_s: float = 2.0
 
     def validate(self) -> str | None:
         if not self.bag:
@@ -62,6 +77,8 @@ class Params:
             return f"rate must be >= 0.0 (0.0: as fast as possible), found {self.rate}"
         if self.start_offset < 0.0:
             return f"start_offset must be >= 0.0 s, found {self.start_offset}"
+        if self.max_in_flight < 1:
+            return f"max_in_flight must be >= 1, found {self.max_in_flight}"
         return None
 
 
@@ -90,6 +107,26 @@ class BagPlayer(Node):
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) \
             if self.params.publish_clock else None
         self.played = 0
+        self.images_sent = 0
+        self.outputs_seen = 0
+        self.pace_skips = 0
+        if self.params.pace_topic:
+            self.create_subscription(message_class(self.params.pace_type),
+                                     self.params.pace_topic, self._on_output, qos.PIPELINE)
+
+    def _on_output(self, _msg) -> None:
+        self.outputs_seen += 1
+
+    def pace(self) -> None:
+        """Hold the next image until the graph's output is at most max_in_flight behind."""
+        deadline = time.monotonic() + self.params.pace_timeout_s
+        while self.images_sent - self.outputs_seen - self.pace_skips >= self.params.max_in_flight:
+            rclpy.spin_once(self, timeout_sec=0.002)
+            if time.monotonic() > deadline:
+                self.pace_skips += 1  # the graph dropped one: do not wait for it again
+                self.get_logger().warning("no output for an image within pace_timeout_s",
+                                          throttle_duration_sec=2.0)
+                deadline = time.monotonic() + self.params.pace_timeout_s
 
     def wait_for_subscribers(self) -> None:
         wanted = [t.strip() for t in self.params.wait_for_subscribers.split(",") if t.strip()]
@@ -127,10 +164,14 @@ class BagPlayer(Node):
                 wait = due - time.perf_counter()
                 if wait > 0:
                     time.sleep(wait)
+            is_image = conn.topic in IMAGE_TOPICS
+            if is_image and self.params.pace_topic:
+                self.pace()
             if self.clock_pub is not None:
                 self.clock_pub.publish(Clock(clock=convert.ns_to_stamp(stamp)))
             self.publishers_[conn.topic].publish(bytes(raw))
             self.played += 1
+            self.images_sent += is_image
 
     def flush(self, timeout_s: float = 2.0) -> None:
         """Wait until reliable subscribers have every message, before the process ends."""
