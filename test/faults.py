@@ -12,14 +12,14 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 IMAGE_TOPICS = ("/camera/image_raw", "/camera/image_raw/compressed")
 
 
-def copy_recording(src: Path, dst: Path, edit) -> Path:
+def copy_recording(src: Path, dst: Path, edit, storage=StoragePlugin.MCAP) -> Path:
     """Copy ``src`` to the new recording ``dst``; ``edit(topic, msgtype, stamp, raw, index)``
     returns a list of (stamp, raw) or (topic, msgtype, stamp, raw) to write instead (empty:
     drop), per message; ``index`` is the message's number on its topic."""
     counts: dict[str, int] = {}
     with Reader(src) as reader:
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
-        writer = Writer(dst, version=8, storage_plugin=StoragePlugin.MCAP)
+        writer = Writer(dst, version=8, storage_plugin=storage)
         writer.open()
         conns = {}
         for c, stamp, raw in reader.messages():
@@ -33,6 +33,11 @@ def copy_recording(src: Path, dst: Path, edit) -> Path:
                 writer.write(conns[topic], s, data)
         writer.close()
     return dst
+
+
+def as_sqlite3(src: Path, dst: Path) -> Path:
+    """The same recording in rosbag2's sqlite3 storage."""
+    return copy_recording(src, dst, lambda t, m, s, r, k: [(s, r)], StoragePlugin.SQLITE3)
 
 
 def without_objects(src: Path, dst: Path) -> Path:

@@ -81,3 +81,31 @@ def test_a_bad_parameter_is_named():
     proc = start(13, "-p", f"bag:={SAMPLE}", "-p", "rate:=-1.0")
     code, err = stop(proc)
     assert code == 2 and "rate must be >= 0.0" in err
+
+
+def test_plays_sqlite3_storage_and_a_bare_mcap_file(tmp_path):
+    import faults
+
+    sqlite = faults.as_sqlite3(SAMPLE, tmp_path / "sqlite_bag")
+    assert list(sqlite.glob("*.db3"))
+    (bare,) = SAMPLE.glob("*.mcap")
+    for k, bag in enumerate((sqlite, bare)):
+        domain = 14 + k
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain)
+        node = rclpy.create_node("listener", context=context)
+        got = []
+        node.create_subscription(PoseStamped, "/gt/root", got.append, qos.RELIABLE)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        proc = start(domain, "-p", f"bag:={bag}", "-p", "rate:=4.0", "-p",
+                     "wait_for_subscribers:=/gt/root")
+        try:
+            graph.spin_until(executor, lambda: proc.poll() is not None and len(got) >= FRAMES,
+                             60, f"{FRAMES} /gt/root messages from {bag.name}")
+        finally:
+            code, err = stop(proc)
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+        assert code == 0, err

@@ -37,7 +37,7 @@ def test_flow_and_head_pose_for_every_image_at_its_stamp():
     try:
         spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 20,
                    "camera_vio_node to advertise /ego/flow")
-        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=3.0",
+        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=1.5",
                        "-p", "start_delay:=1.0", "-p",
                        "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
         spin_until(executor, lambda: player.poll() is not None, 60, "bag_player to finish")

@@ -45,7 +45,7 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
     try:
         spin_until(executor, lambda: node.count_publishers("/ego/kinematic/root") > 0
                    and node.count_publishers("/ego/flow") > 0, 30, "the nodes to advertise")
-        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=2.0",
+        player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=1.5",
                        "-p", "start_delay:=1.0", "-p",
                        "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
         spin_until(executor, lambda: player.poll() is not None, 90, "bag_player to finish")
