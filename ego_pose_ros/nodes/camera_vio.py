@@ -27,10 +27,8 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
@@ -38,6 +36,7 @@ from ego_pose_ros.kinematic.flow import FlowExtractor
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
 from ego_pose_ros.ros.params import declare
+from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.ros.sync import PoseBuffer
 
 
@@ -162,21 +161,7 @@ class CameraVioNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = CameraVioNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:
-        print(f"camera_vio_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(CameraVioNode, "camera_vio_node", argv)
 
 
 if __name__ == "__main__":

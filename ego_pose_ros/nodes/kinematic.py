@@ -26,10 +26,8 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 import torch
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 
@@ -40,6 +38,7 @@ from ego_pose_ros.kinematic.infer import KinematicEstimator
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
 from ego_pose_ros.ros.params import declare
+from ego_pose_ros.ros.spin import spin_node
 
 MAX_WAITING = 90  # flows kept while waiting for the first head pose (3 s)
 
@@ -142,21 +141,7 @@ class KinematicNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = KinematicNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:
-        print(f"kinematic_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(KinematicNode, "kinematic_node", argv)
 
 
 if __name__ == "__main__":

@@ -25,9 +25,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
-import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
@@ -35,6 +33,7 @@ from std_msgs.msg import String
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
 from ego_pose_ros.ros.params import declare
+from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
 
 PENDING = 30  # images or head poses kept while waiting for their partner
@@ -142,21 +141,7 @@ class ObjectPoseNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = ObjectPoseNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:
-        print(f"object_pose_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(ObjectPoseNode, "object_pose_node", argv)
 
 
 if __name__ == "__main__":

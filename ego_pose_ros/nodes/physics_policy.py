@@ -28,9 +28,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, String
@@ -42,6 +40,7 @@ from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import Diagnostics
 from ego_pose_ros.ros.params import declare
+from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.scene.assemble import build_scene
 from ego_pose_ros.scene.objects import SceneObject
 
@@ -217,21 +216,7 @@ class PhysicsPolicyNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = PhysicsPolicyNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:
-        print(f"physics_policy_node: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(PhysicsPolicyNode, "physics_policy_node", argv)
 
 
 if __name__ == "__main__":
