@@ -63,3 +63,47 @@ def spin_until(executor, done, timeout: float, what: str) -> None:
             return
         executor.spin_once(timeout_sec=0.05)
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+class Listener:
+    """A node in the test process, on its own domain: subscribe, spin, and shut down.
+
+        with Listener(domain) as listener:
+            listener.subscribe(PoseStamped, "/gt/root", got.append, qos.RELIABLE)
+            listener.spin_until(lambda: ..., 30, "what never arrived")
+    """
+
+    def __init__(self, domain: int):
+        import rclpy
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("listener", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def subscribe(self, msg_type, topic: str, callback, qos_profile) -> None:
+        self.node.create_subscription(msg_type, topic, callback, qos_profile)
+
+    def spin_until(self, done, timeout: float, what: str) -> None:
+        spin_until(self.executor, done, timeout, what)
+
+    def drain(self, done, seconds: float = 2.0) -> None:
+        """Spin up to ``seconds`` for what is still in flight, until ``done()``."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not done():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> "Listener":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

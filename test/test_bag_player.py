@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import time
 from pathlib import Path
 
 import pytest
@@ -32,34 +30,24 @@ def stop(proc) -> tuple[int, str]:
 
 def test_plays_every_topic_with_its_qos_and_exits_0():
     domain = 11
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node("listener", context=context)
     got = {"info": [], "root": [], "camera": [], "clock": []}
-    node.create_subscription(String, "/take/info", lambda m: got["info"].append(m.data),
-                             qos.LATCHED)
-    node.create_subscription(PoseStamped, "/gt/root", lambda m: got["root"].append(m),
-                             qos.RELIABLE)
-    node.create_subscription(CameraInfo, "/camera/camera_info",
-                             lambda m: got["camera"].append(m), qos.SENSOR)
-    node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(m), 10)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=4.0", "-p", "start_delay:=1.0",
-                 "-p", "wait_for_subscribers:=/gt/root,/camera/camera_info")
-    deadline = time.monotonic() + 60
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            executor.spin_once(timeout_sec=0.05)
-        drain = time.monotonic() + 2.0  # what the player sent just before it exited
-        while time.monotonic() < drain and len(got["root"]) < FRAMES:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        code, err = stop(proc)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+    with graph.Listener(domain) as listener:
+        listener.subscribe(String, "/take/info", lambda m: got["info"].append(m.data),
+                           qos.LATCHED)
+        listener.subscribe(PoseStamped, "/gt/root", lambda m: got["root"].append(m),
+                           qos.RELIABLE)
+        listener.subscribe(CameraInfo, "/camera/camera_info",
+                           lambda m: got["camera"].append(m), qos.SENSOR)
+        listener.subscribe(Clock, "/clock", lambda m: got["clock"].append(m), 10)
+        proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=4.0", "-p",
+                     "start_delay:=1.0", "-p",
+                     "wait_for_subscribers:=/gt/root,/camera/camera_info")
+        try:
+            listener.spin_until(lambda: proc.poll() is not None, 60, "bag_player to finish")
+            # what the player sent just before it exited
+            listener.drain(lambda: len(got["root"]) >= FRAMES)
+        finally:
+            code, err = stop(proc)
     assert code == 0, err
     assert len(got["root"]) == FRAMES, f"/gt/root: {len(got['root'])} of {FRAMES} arrived"
     assert len(got["camera"]) >= 0.95 * FRAMES, f"/camera/camera_info: {len(got['camera'])}"
@@ -91,25 +79,16 @@ def test_plays_sqlite3_storage_and_a_bare_mcap_file(tmp_path):
     (bare,) = SAMPLE.glob("*.mcap")
     for k, bag in enumerate((sqlite, bare)):
         domain = 14 + k
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=domain)
-        node = rclpy.create_node("listener", context=context)
         got = []
-        node.create_subscription(PoseStamped, "/gt/root", got.append, qos.RELIABLE)
-        executor = rclpy.executors.SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        proc = start(domain, "-p", f"bag:={bag}", "-p", "rate:=4.0", "-p",
-                     "wait_for_subscribers:=/gt/root")
-        try:
-            graph.spin_until(executor, lambda: proc.poll() is not None, 60,
-                             f"bag_player to finish {bag.name}")
-            drain = time.monotonic() + 2.0
-            while time.monotonic() < drain and len(got) < FRAMES:
-                executor.spin_once(timeout_sec=0.05)
-        finally:
-            code, err = stop(proc)
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown(context=context)
+        with graph.Listener(domain) as listener:
+            listener.subscribe(PoseStamped, "/gt/root", got.append, qos.RELIABLE)
+            proc = start(domain, "-p", f"bag:={bag}", "-p", "rate:=4.0", "-p",
+                         "wait_for_subscribers:=/gt/root")
+            try:
+                listener.spin_until(lambda: proc.poll() is not None, 60,
+                                    f"bag_player to finish {bag.name}")
+                listener.drain(lambda: len(got) >= FRAMES)
+            finally:
+                code, err = stop(proc)
         assert code == 0, err
         assert len(got) >= 0.95 * FRAMES, f"{len(got)} /gt/root from {bag.name}: {err[-1500:]}"

@@ -14,7 +14,7 @@ from sensor_msgs.msg import Image  # noqa: E402
 
 from ego_pose_ros.ros import convert, qos  # noqa: E402
 from ego_pose_ros.ros.recording import read_recording  # noqa: E402
-from graph import spin_until, start, stop, wait_exit  # noqa: E402
+from graph import Listener, spin_until, start, stop, wait_exit  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0002"
 
@@ -22,16 +22,13 @@ SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0002"
 def test_flow_and_head_pose_for_every_image_at_its_stamp():
     truth = read_recording(SAMPLE, images=False)
     domain = 21
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node("listener", context=context)
+    listener = Listener(domain)
+    node, executor = listener.node, listener.executor
     flows, heads = {}, {}
     node.create_subscription(Image, "/ego/flow", lambda m: flows.setdefault(
         convert.stamp_to_ns(m.header.stamp), convert.float_image_to_array(m)), qos.SENSOR)
     node.create_subscription(PoseStamped, "/ego/head/pose", lambda m: heads.setdefault(
         convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     cam = start("camera_vio_node", domain)
     player = None
     try:
@@ -48,9 +45,7 @@ def test_flow_and_head_pose_for_every_image_at_its_stamp():
                    f"/ego/head/pose for 95% of the {n} images (got {len(heads)})")
     finally:
         cam_code, cam_err = stop(cam)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        listener.close()
     assert cam_code == 0, cam_err
     assert len(flows) >= 0.95 * n, f"/ego/flow for {len(flows)} of {n} images"
     # discovery may cost the first frame or two; every stamp is an image's stamp

@@ -16,7 +16,7 @@ from ego_pose_ros.humanoid.model import load_model  # noqa: E402
 from ego_pose_ros.humanoid.layout import JointLayout  # noqa: E402
 from ego_pose_ros.ros import convert, qos  # noqa: E402
 from ego_pose_ros.ros.recording import read_recording  # noqa: E402
-from graph import spin_until, start, stop, wait_exit  # noqa: E402
+from graph import Listener, spin_until, start, stop, wait_exit  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0000"
 ROOT_BOUND_M = 3.0  # PoseReg dead-reckons the root: a loose bound over a 6.7 s take
@@ -26,9 +26,8 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
     truth = read_recording(SAMPLE, images=False)
     layout = JointLayout.from_model(load_model())
     domain = 31
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node("listener", context=context)
+    listener = Listener(domain)
+    node, executor = listener.node, listener.executor
     joints, roots, contexts = {}, {}, {}
     node.create_subscription(
         JointState, "/ego/kinematic/joint_states", lambda m: joints.setdefault(
@@ -38,8 +37,6 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
         convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
     node.create_subscription(Image, "/ego/kinematic/context", lambda m: contexts.setdefault(
         convert.stamp_to_ns(m.header.stamp), convert.float_image_to_array(m)), qos.RELIABLE)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     procs = {"camera_vio_node": start("camera_vio_node", domain),
              "kinematic_node": start("kinematic_node", domain)}
     try:
@@ -56,9 +53,7 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
                    f"/ego/kinematic/root for 95% of {n} images (got {len(roots)})")
     finally:
         results = {name: stop(p) for name, p in procs.items()}
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        listener.close()
     for name, (code, err) in results.items():
         assert code == 0, f"{name} exited {code}: {err[-2000:]}"
     stamps = set(truth.image_stamps_ns.tolist())

@@ -13,7 +13,7 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 
 from ego_pose_ros.ros import convert, qos  # noqa: E402
 from ego_pose_ros.ros.recording import read_recording  # noqa: E402
-from graph import spin_until, start, stop, wait_exit  # noqa: E402
+from graph import Listener, spin_until, start, stop, wait_exit  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0000"
 
@@ -22,14 +22,11 @@ SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0000"
 def test_chair_pose_from_its_marker_or_passed_through(passthrough):
     truth = read_recording(SAMPLE, images=False)
     domain = 42 if passthrough else 41
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node("listener", context=context)
+    listener = Listener(domain)
+    node, executor = listener.node, listener.executor
     poses = {}
     node.create_subscription(PoseStamped, "/ego/objects/chair/pose", lambda m: poses.setdefault(
         convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     procs = {"object_pose_node": start("object_pose_node", domain, "-p",
                                        f"passthrough:={str(passthrough).lower()}")}
     if not passthrough:  # detection needs the head pose; passing through needs nothing else
@@ -48,9 +45,7 @@ def test_chair_pose_from_its_marker_or_passed_through(passthrough):
                    f"{want:.0f} /ego/objects/chair/pose messages (got {len(poses)})")
     finally:
         results = {name: stop(p) for name, p in procs.items()}
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        listener.close()
     for name, (code, err) in results.items():
         assert code == 0, f"{name} exited {code}: {err[-2000:]}"
     assert set(poses) <= set(truth.image_stamps_ns.tolist())
