@@ -7,6 +7,7 @@ verb's heavy dependencies (MuJoCo rendering, torch) load only for that verb.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -165,6 +166,43 @@ def _train_kinematic(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_policy(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
+    from ego_pose_ros.dynamics.reference import reference_paths
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        config = PPOConfig.from_yaml(args.config) if args.config else PPOConfig()
+        if args.variant:
+            config = dataclasses.replace(config, variant=args.variant)
+        refs = reference_paths(args.data, "train", args.kinematic, progress=not args.quiet)
+        command = "ego_pose " + " ".join(sys.argv[1:]) if sys.argv[1:] else "train-policy"
+        summary = train_policy(refs, args.out, config, resume=args.resume, meta={
+            "command": command, "data": str(args.data), "train_takes": len(refs),
+            "kinematic_checkpoint": str(args.kinematic or "shipped")})
+    except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: v for k, v in summary.items() if k != "history"}))
+    return 0
+
+
+def _evaluate_policy(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dynamics.evaluate import evaluate_policy, format_table, summary_json
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        result = evaluate_policy(args.data, args.policy, args.split, args.kinematic,
+                                 progress=not args.json, takes=args.takes)
+    except (ValueError, RecordingError, CheckpointError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary_json(result), indent=1) if args.json else format_table(result))
+    return 0
+
+
 def _evaluate_kinematic(args: argparse.Namespace) -> int:
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
     from ego_pose_ros.kinematic.evaluate import evaluate_kinematic, format_table, summary_json
@@ -259,6 +297,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_kinematic)
+
+    p = verbs.add_parser(
+        "train-policy", help="train the physics policy (ours or the EgoPose baseline) with PPO",
+        description="PPO on the training split of a data set: the simulated humanoid imitates "
+                    "the ground truth, driven by a residual on the kinematic pose from the "
+                    "regressor (ours) or by absolute PD targets (egopose).")
+    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
+    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
+    p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
+    p.add_argument("--variant", choices=("ours", "egopose"),
+                   help="overrides the config's variant (default ours)")
+    p.add_argument("--config", help="YAML of PPOConfig fields (see config/train_policy.yaml)")
+    p.add_argument("--resume", action="store_true", help="continue from --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train_policy)
+
+    p = verbs.add_parser(
+        "evaluate-policy", help="physics policy metrics and fall resets beside zero-residual PD",
+        description="Run the physics policy over a split as it runs online (kinematic targets "
+                    "from the regressor, objects from the marker estimator, falls reset to the "
+                    "kinematic pose) and print E_root, E_joint, E_vel, A_accel, E_mpjpe and "
+                    "fall resets per action, beside PD tracking of the same targets.")
+    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
+    p.add_argument("--policy", help="policy checkpoint (default: the shipped one)")
+    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
+    p.add_argument("--split", default="test", choices=("train", "test", "all"))
+    p.add_argument("--takes", type=int, help="only the first K takes of the split")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_evaluate_policy)
 
     p = verbs.add_parser(
         "evaluate-kinematic", help="kinematic regressor metrics beside a mean-pose reference",

@@ -40,3 +40,23 @@ def small_dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("ds") / "data"
     config = G.GenerateConfig(bvh_dir=str(cmu_dir()), out=str(out), takes=4, seed=11)
     return out, G.generate(config, progress=False)
+
+
+@pytest.fixture(scope="session")
+def sample_data(tmp_path_factory):
+    """A copy of the shipped sample takes (sit, push, avoid), so that caches stay out of the
+    repository."""
+    import shutil
+    from pathlib import Path
+
+    out = tmp_path_factory.mktemp("samples") / "samples"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "bags" / "samples", out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def sample_refs(sample_data):
+    """The policy environment's references of the sample takes (paths, sit/push/avoid)."""
+    from ego_pose_ros.dynamics.reference import reference_paths
+
+    return reference_paths(sample_data, None)

@@ -12,12 +12,13 @@ from __future__ import annotations
 import json
 import platform
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dataset.reader import load_manifest, read_take, take_paths
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
@@ -54,24 +55,7 @@ class TrainConfig:
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "TrainConfig":
-        import yaml
-
-        raw = yaml.safe_load(Path(path).read_text()) or {}
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(raw) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown keys {unknown}; expected some of {sorted(known)}")
-        out = {}
-        for key, value in raw.items():
-            default = getattr(cls(), key)
-            if isinstance(default, float) and isinstance(value, int) and not isinstance(value,
-                                                                                       bool):
-                value = float(value)
-            if type(value) is not type(default):
-                raise ValueError(f"{path}: {key} must be a {type(default).__name__}, "
-                                 f"found {value!r}")
-            out[key] = value
-        return cls(**out)
+        return from_yaml(cls, path)
 
 
 @dataclass

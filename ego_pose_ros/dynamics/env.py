@@ -1,0 +1,157 @@
+"""The training environment of the physics policy, with gymnasium's Env API.
+
+One episode is a window of one take. Reset: a take drawn at random (or given), a start frame
+drawn at random (reference state initialisation), the humanoid at the true pose and velocity
+of that frame, the box where it truly is. Step t -> t+1: the action a_t becomes the PD target
+of every non-root hinge for frame t+1 (ours: q_d = q_bar_{t+1} + a_t, a residual on the
+kinematic pose; the EgoPose baseline: q_d = a_t), clipped to the joint ranges, and the scene is
+simulated for one control step (5 x 1/150 s by default, EnvConfig). The reward compares the simulated humanoid with
+the ground truth of frame t+1 (reward.py); ``info["reward_terms"]`` holds the five terms.
+
+Termination: a fall (head under 0.6 m or pelvis under 0.3 m, dynamics/tracking.py), or a
+tracking failure: the root farther than ``max_root_error_m`` from the true root. Truncation:
+the window's horizon, or the take's last frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from ego_pose_ros.dynamics import reward as rw
+from ego_pose_ros.dynamics.observation import ObservationLayout, observation
+from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
+from ego_pose_ros.dynamics.sim import SceneSim
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.scene.objects import SceneObject
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    horizon: int = 90  # control steps per episode (3 s)
+    max_root_error_m: float = 0.5
+    # 150 Hz physics, 5 substeps per 30 Hz control step: measured to track as well as 450 Hz x 15
+    # (PD tracking of the true poses of 24 takes: 126 vs 119 falls, E_joint 0.589 vs 0.610 rad,
+    # E_root 1.88 vs 1.79) at 2.6x less cost; see docs/PERFORMANCE.md.
+    physics_hz: float = 150.0
+    substeps: int = 5
+    start_frames: tuple = ()  # draw the start among these frames only (empty: any frame)
+    weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EnvConfig":
+        d = dict(d)
+        d["start_frames"] = tuple(d.get("start_frames", ()))
+        if "weights" in d:
+            d["weights"] = rw.RewardWeights(**d["weights"])
+        return cls(**d)
+
+
+def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
+                  kin_qpos: np.ndarray) -> np.ndarray:
+    """The PD target of every hinge: the kinematic pose plus the residual (ours) or the action
+    itself (egopose), within the joint ranges."""
+    base = kin_qpos[layout.joint_qpos] if variant == "ours" else 0.0
+    return np.clip(base + action, layout.joint_range[:, 0], layout.joint_range[:, 1])
+
+
+class EgoPoseEnv(gym.Env):
+    metadata = {"render_modes": []}
+
+    def __init__(self, references: list[TakeReference], layout: JointLayout,
+                 variant: str = "ours", config: EnvConfig | None = None):
+        if not references:
+            raise ValueError("the environment needs at least one take reference")
+        self.references = references
+        self.layout = layout
+        self.config = config or EnvConfig()
+        self.obs_layout = ObservationLayout(variant, layout.num_joints, len(layout.body_ids),
+                                            references[0].phi.shape[1])
+        self.variant = variant
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_layout.dim,),
+                                                np.float32)
+        self.action_space = gym.spaces.Box(-np.inf, np.inf, (layout.num_joints,), np.float32)
+        self._sims: dict[int, SceneSim] = {}
+        self.ref: TakeReference | None = None
+        self.sim: SceneSim | None = None
+        self.t = self.end = 0
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / FPS
+
+    def _sim(self, i: int) -> SceneSim:
+        if i not in self._sims:
+            objects = [SceneObject.from_description(d) for d in self.references[i].objects]
+            self._sims[i] = SceneSim(objects, self.layout, self.config.physics_hz,
+                                     self.config.substeps)
+        return self._sims[i]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        i = int(options.get("take", self.np_random.integers(len(self.references))))
+        self.ref = self.references[i]
+        T = self.ref.num_frames
+        if "frame" in options:
+            start = int(options["frame"])
+        elif self.config.start_frames:
+            start = int(self.np_random.choice(self.config.start_frames))
+        else:
+            start = int(self.np_random.integers(max(T - 1, 1)))
+        if not 0 <= start < T - 1:
+            raise ValueError(f"start frame must lie in [0, {T - 2}] for take "
+                             f"{self.ref.take_id} of {T} frames, found {start}")
+        self.t, self.end = start, min(start + self.config.horizon, T - 1)
+        self.sim = self._sim(i)
+        poses = {n: (p[start], self.ref.object_quat[n][start])
+                 for n, p in self.ref.object_position.items()}
+        self.sim.reset(self.ref.gt_qpos[start], self.ref.gt_qvel[start], poses)
+        return self._observation(), {"take": self.ref.take_id, "frame": start}
+
+    def _observation(self) -> np.ndarray:
+        ref, t, sim = self.ref, self.t, self.sim
+        nxt = min(t + 1, ref.num_frames - 1)
+        return observation(self.obs_layout, self.layout, sim.data.qpos[:self.layout.nq],
+                           sim.data.qvel[:self.layout.nv], sim.body_pos(), ref.phi[nxt],
+                           sim.object_states(), ref.kin_qpos[nxt], ref.kin_qpos[nxt - 1],
+                           ref.kin_joint_vel[nxt], FPS)
+
+    def terms(self) -> dict[str, float]:
+        """The reward terms of the simulated state against the ground truth of frame t."""
+        L, ref, t, d = self.layout, self.ref, self.t, self.sim.data
+        qpos, qvel = d.qpos[:L.nq], d.qvel[:L.nv]
+        local = local_body_quats(self.sim.model, L, d.xquat)
+        ee = root_relative(d.xpos[L.end_effector_ids], L.root_pos(qpos), L.root_quat(qpos))
+        g = ref.gt_qpos[t]
+        return rw.reward_terms(local, ref.gt_local_quat[t], ee, ref.gt_ee[t],
+                               L.root_linvel(qvel), L.root_linvel(ref.gt_qvel[t]),
+                               L.root_angvel(qvel), L.root_angvel(ref.gt_qvel[t]),
+                               L.root_quat(qpos), L.root_quat(g), L.root_pos(qpos),
+                               L.root_pos(g))
+
+    def step(self, action):
+        if self.ref is None:
+            raise RuntimeError("call reset() before step()")
+        action = np.asarray(action, float)
+        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
+            raise ValueError(f"expected a finite action of shape {self.action_space.shape}, "
+                             f"found shape {action.shape}")
+        kin = self.ref.kin_qpos[self.t + 1]
+        fell = self.sim.step(target_angles(self.variant, self.layout, action, kin))
+        self.t += 1
+        terms = self.terms()
+        root_error = float(np.linalg.norm(self.layout.root_pos(self.sim.qpos())
+                                          - self.layout.root_pos(self.ref.gt_qpos[self.t])))
+        lost = root_error > self.config.max_root_error_m
+        terminated = fell or lost
+        truncated = not terminated and self.t >= self.end
+        info = {"reward_terms": terms, "fell": fell, "lost": lost, "root_error_m": root_error,
+                "frame": self.t}
+        return (self._observation(), rw.total(terms, self.config.weights), terminated,
+                truncated, info)

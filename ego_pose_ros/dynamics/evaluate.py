@@ -1,0 +1,136 @@
+"""`ego_pose evaluate-policy`: the physics policy on a split, beside zero-residual PD tracking.
+
+Each take runs as it would online: the regressor's kinematic pose from the take's flow (from
+the first frame's true root position and heading, as PoseReg is scored), the objects placed
+where the marker-based object-pose estimator first sees them (on the VIO camera pose), the
+humanoid started from the kinematic pose of frame 0, and a fall resetting it to the kinematic
+pose of that frame. The zero-residual row is the same loop with a zero action: plain PD tracking
+of the same kinematic targets. ``fall_resets`` is the mean number of resets per take.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
+from ego_pose_ros.dynamics.policy import PolicyRunner
+from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
+from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
+from ego_pose_ros.scene.objects import SceneObject
+
+TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "fall_resets")
+
+
+def object_estimates(path: Path, layout: JointLayout, cache_dir: Path) -> dict[str, np.ndarray]:
+    """Per object: (T, 4) estimated position and yaw at every frame (NaN until first seen), as
+    object_pose_node computes them; kept in ``cache_dir``."""
+    target = cache_dir / f"{path.name}.objects.npz"
+    if target.is_file():
+        with np.load(target) as z:
+            return {k: z[k] for k in z.files}
+    take = read_take(path, layout, images=False)
+    described = take.info.get("objects", [])
+    models = [MarkerModel.from_description(d) for d in described]
+    estimator, tracker = MarkerPoseEstimator(models), ObjectTracker(models)
+    K = np.asarray(take.camera["K"], float).reshape(3, 3)
+    out = {d["name"]: np.full((take.num_frames, 4), np.nan) for d in described}
+    current: dict[str, np.ndarray] = {}
+    for t, (_, image) in enumerate(iter_images(path)):
+        for name, (p, q) in estimator.object_poses(image, K, take.vio_position[t],
+                                                   take.vio_quat_wxyz[t]).items():
+            pos, quat = tracker.update(name, p, q)
+            current[name] = np.r_[pos, 2 * np.arctan2(quat[3], quat[0])]
+        for name, v in current.items():
+            out[name][t] = v
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + ".partial.npz")
+    np.savez(tmp, **out)
+    tmp.replace(target)
+    return out
+
+
+def objects_at(described: list[SceneObject], estimates: dict[str, np.ndarray],
+               t: int) -> list[SceneObject]:
+    """The objects estimated by frame t, placed where the estimator put them when first seen."""
+    out = []
+    for obj in described:
+        track = estimates.get(obj.name)
+        if track is None:
+            continue
+        seen = np.flatnonzero(np.isfinite(track[:t + 1, 0]))
+        if seen.size:
+            first = track[seen[0]]
+            out.append(dataclasses.replace(obj, position=first[:3].copy(), yaw=float(first[3])))
+    return out
+
+
+def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.ndarray]):
+    """(T, nq) simulated qpos of a take, and the number of fall resets."""
+    described = [SceneObject.from_description(d) for d in ref.objects]
+    runner.fall_resets = 0
+    runner.reset(ref.kin_qpos[0], objects_at(described, estimates, 0))
+    out = [runner.sim.qpos()]
+    for t in range(1, ref.num_frames):
+        step = runner.step(ref.kin_qpos[t], ref.kin_joint_vel[t], ref.phi[t],
+                           objects_at(described, estimates, t))
+        out.append(step.qpos)
+    return np.array(out), runner.fall_resets
+
+
+def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
+                    split: str = "test", kinematic: str | Path | None = None,
+                    progress: bool = False, takes: int | None = None) -> dict:
+    from tqdm import tqdm
+
+    data_dir = Path(data_dir)
+    model = load_model()
+    layout = JointLayout.from_model(model)
+    trained = PolicyRunner.from_checkpoint(policy, layout)
+    runners = {"policy": trained,
+               "zero_residual": PolicyRunner(None, layout, trained.env_config)}
+    sel = None if split == "all" else split
+    paths = take_paths(data_dir, sel)
+    refs = reference_paths(data_dir, sel, kinematic, progress=progress)
+    if takes:
+        paths, refs = paths[:takes], refs[:takes]
+    rows = {k: [] for k in runners}
+    per_take = []
+    for path, ref_path in tqdm(list(zip(paths, refs)), unit="take", disable=not progress):
+        ref = TakeReference.load(ref_path)
+        estimates = object_estimates(path, layout, data_dir / "cache" / "objects")
+        entry = {"id": ref.take_id, "action": ref.action}
+        for name, runner in runners.items():
+            qpos, resets = run_take(runner, ref, estimates)
+            m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
+            m["fall_resets"] = float(resets)
+            row = {k: m[k] for k in TABLE_KEYS}
+            rows[name].append((ref.action, row))
+            entry[name] = row
+        per_take.append(entry)
+    return {**{k: aggregate(v) for k, v in rows.items()}, "split": split, "takes": per_take,
+            "policy_checkpoint": str(policy or "shipped")}
+
+
+def summary_json(result: dict) -> dict:
+    return {name: {action: {k: v for k, v in row.items() if k in TABLE_KEYS}
+                   for action, row in result[name].items()}
+            for name in ("policy", "zero_residual")}
+
+
+def format_table(result: dict) -> str:
+    lines = [f"split {result['split']}: {result['policy']['overall']['takes']} takes "
+             f"(fall_resets: mean per take)",
+             f"{'action':8s} {'method':14s} " + " ".join(f"{k:>11s}" for k in TABLE_KEYS)]
+    actions = [a for a in ("sit", "push", "avoid", "walk", "overall") if a in result["policy"]]
+    for action in actions:
+        for name in ("policy", "zero_residual"):
+            row = result[name][action]
+            lines.append(f"{action:8s} {name:14s} " + " ".join(f"{row[k]:11.3f}"
+                                                               for k in TABLE_KEYS))
+    return "\n".join(lines)

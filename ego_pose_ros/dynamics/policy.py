@@ -1,0 +1,228 @@
+"""The physics policy: networks, checkpoint, and the inference API the node uses.
+
+pi(a | s) is a Gaussian with a fixed diagonal covariance (log std LOG_STD for every hinge) and
+an MLP mean; the value function is a second MLP. The mean's output layer starts at zero, so an
+untrained residual policy is exactly PD tracking of the kinematic pose.
+
+Inference (no ROS inside)::
+
+    runner = PolicyRunner.from_checkpoint(path)       # or PolicyRunner(None): zero residual
+    runner.reset(initial_qpos, objects)               # objects: SceneObjects, estimated poses
+    out = runner.step(kin_qpos, kin_joint_vel, phi, objects)
+    out.qpos, out.body_pos, out.body_quat, out.object_poses, out.reset
+
+A fall (head under 0.6 m, or pelvis under 0.3 m) resets the humanoid to the kinematic pose of
+that frame; ``runner.fall_resets`` counts them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from ego_pose_ros.dynamics.env import EnvConfig, target_angles
+from ego_pose_ros.dynamics.observation import ObservationLayout, observation
+from ego_pose_ros.dynamics.sim import SceneSim
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.kinematic.checkpoint import CheckpointError, save  # noqa: F401 (re-export)
+from ego_pose_ros.scene.objects import SceneObject
+
+FORMAT = "ego_pose_ros/policy"
+VERSION = 1
+REQUIRED = ("format", "version", "variant", "obs_layout", "joint_names", "hidden", "log_std",
+            "policy", "value", "obs_mean", "obs_var", "env_config")
+CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours.pt"
+
+
+def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
+    layers, width = [], inputs
+    for h in hidden:
+        layers += [nn.Linear(width, h), nn.ReLU()]
+        width = h
+    layers.append(nn.Linear(width, outputs))
+    return nn.Sequential(*layers)
+
+
+class PolicyNet(nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        self.mean = mlp(obs_dim, hidden, act_dim)
+        nn.init.zeros_(self.mean[-1].weight)
+        nn.init.zeros_(self.mean[-1].bias)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.mean(obs)
+
+
+class ValueNet(nn.Module):
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        self.v = mlp(obs_dim, hidden, 1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.v(obs).squeeze(-1)
+
+
+class NumpyMLP:
+    """The policy mean evaluated with numpy (the rollout workers' and the node's fast path)."""
+
+    def __init__(self, state_dict: dict):
+        keys = sorted({k.rsplit(".", 1)[0] for k in state_dict}, key=lambda k: int(k.split(".")[-1]))
+        self.layers = [(np.asarray(state_dict[f"{k}.weight"], np.float64).T,
+                        np.asarray(state_dict[f"{k}.bias"], np.float64)) for k in keys]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            if i < len(self.layers) - 1:
+                x = np.maximum(x, 0.0)
+        return x
+
+
+@dataclass
+class Normaliser:
+    mean: np.ndarray
+    var: np.ndarray
+    clip: float = 5.0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip((obs - self.mean) / np.sqrt(self.var + 1e-8), -self.clip, self.clip)
+
+
+def obs_layout_from(payload: dict) -> ObservationLayout:
+    d = payload["obs_layout"]
+    return ObservationLayout(d["variant"], d["num_joints"], d["num_bodies"], d["phi_dim"])
+
+
+def load(path: str | Path, joint_names: tuple[str, ...] | None = None) -> dict:
+    """Load and check a policy checkpoint (``torch.load(weights_only=True)``)."""
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no such policy checkpoint") from None
+    except Exception as exc:
+        raise CheckpointError(f"{path}: not a readable torch checkpoint: {exc}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(f"{path}: expected a {FORMAT} checkpoint, found {found!r}")
+    missing = [k for k in REQUIRED if k not in payload]
+    if missing:
+        raise CheckpointError(f"{path}: policy checkpoint lacks {missing}")
+    if payload["version"] != VERSION:
+        raise CheckpointError(f"{path}: policy checkpoint version {payload['version']}, this "
+                              f"code reads version {VERSION}")
+    if joint_names is not None and tuple(payload["joint_names"]) != tuple(joint_names):
+        raise CheckpointError(
+            f"{path}: trained for a humanoid with {len(payload['joint_names'])} joints, this "
+            f"one has {len(joint_names)}: wrong joint layout")
+    layout = obs_layout_from(payload)
+    want = layout.dim
+    first = payload["policy"]["mean.0.weight"].shape[1]
+    if first != want or payload["obs_mean"].shape != (want,):
+        raise CheckpointError(f"{path}: the policy takes {first} inputs, its observation "
+                              f"layout has {want}")
+    return payload
+
+
+@dataclass
+class SimStep:
+    qpos: np.ndarray  # (nq,) simulated humanoid, world
+    qvel: np.ndarray  # (nv,)
+    body_pos: np.ndarray  # (B, 3) every humanoid body, world
+    body_quat: np.ndarray  # (B, 4) w x y z
+    object_poses: dict[str, tuple[np.ndarray, np.ndarray]]  # simulated objects, world
+    reset: bool  # the humanoid fell during this step and was reset to the kinematic pose
+
+
+class PolicyRunner:
+    """The policy driving the simulated humanoid frame by frame (or, without a checkpoint,
+    plain PD tracking of the kinematic pose: the zero-residual controller)."""
+
+    def __init__(self, payload: dict | None, layout: JointLayout | None = None,
+                 env_config: EnvConfig | None = None):
+        self.layout = layout or JointLayout.from_model(load_model())
+        self.payload = payload
+        if env_config is None:
+            env_config = (EnvConfig.from_dict(payload["env_config"]) if payload is not None
+                          else EnvConfig())
+        self.env_config = env_config
+        if payload is None:
+            self.variant = "zero_residual"
+            self.obs_layout = None
+            self.mean = None
+        else:
+            self.variant = payload["variant"]
+            self.obs_layout = obs_layout_from(payload)
+            self.mean = NumpyMLP(payload["policy"])
+            self.norm = Normaliser(payload["obs_mean"].numpy().astype(float),
+                                   payload["obs_var"].numpy().astype(float),
+                                   float(payload.get("obs_clip", 5.0)))
+        self.sim: SceneSim | None = None
+        self.fall_resets = 0
+        self._kin_prev: np.ndarray | None = None
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path | None = None,
+                        layout: JointLayout | None = None) -> "PolicyRunner":
+        layout = layout or JointLayout.from_model(load_model())
+        return cls(load(path or DEFAULT_CHECKPOINT, layout.joint_names), layout)
+
+    @staticmethod
+    def _poses(objects: list[SceneObject]) -> dict:
+        return {o.name: (np.asarray(o.position, float), o.quat_wxyz()) for o in objects}
+
+    def _scene(self, objects: list[SceneObject]) -> SceneSim:
+        return SceneSim(objects, self.layout, self.env_config.physics_hz,
+                        self.env_config.substeps)
+
+    def reset(self, initial_qpos: np.ndarray, objects: list[SceneObject] | None = None,
+              initial_qvel: np.ndarray | None = None) -> None:
+        objects = list(objects or [])
+        self.sim = self._scene(objects)
+        self.sim.reset(self.layout.check_qpos(initial_qpos), initial_qvel, self._poses(objects))
+        self._kin_prev = np.asarray(initial_qpos, float).copy()
+
+    def _rebuild(self, objects: list[SceneObject]) -> None:
+        """An object seen for the first time: the scene again with it, the humanoid and the
+        objects already simulated keeping their state."""
+        old = self.sim
+        qpos, qvel = old.qpos(), old.qvel()
+        kept = old.object_poses()
+        poses = self._poses(objects)
+        poses.update({n: p for n, p in kept.items() if n in poses})
+        self.sim = self._scene(objects)
+        self.sim.reset(qpos, qvel, poses)
+
+    def action(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
+               phi: np.ndarray) -> np.ndarray:
+        if self.mean is None:
+            return np.zeros(self.layout.num_joints)
+        s = self.sim
+        obs = observation(self.obs_layout, self.layout, s.data.qpos[:self.layout.nq],
+                          s.data.qvel[:self.layout.nv], s.body_pos(), phi, s.object_states(),
+                          kin_qpos, self._kin_prev, kin_joint_vel)
+        return self.mean(self.norm(obs.astype(float)))
+
+    def step(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray, phi: np.ndarray,
+             objects: list[SceneObject] | None = None) -> SimStep:
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        kin_qpos = self.layout.check_qpos(kin_qpos)
+        if objects is not None and {o.name for o in objects} != set(self.sim.names):
+            self._rebuild(list(objects))
+        a = self.action(kin_qpos, kin_joint_vel, phi)
+        variant = "ours" if self.variant == "zero_residual" else self.variant
+        fell = self.sim.step(target_angles(variant, self.layout, a, kin_qpos))
+        if fell:
+            self.fall_resets += 1
+            self.sim.reset(kin_qpos, None, self.sim.object_poses())
+        self._kin_prev = kin_qpos.copy()
+        return SimStep(self.sim.qpos(), self.sim.qvel(), self.sim.body_pos().copy(),
+                       self.sim.body_quat().copy(), self.sim.object_poses(), fell)

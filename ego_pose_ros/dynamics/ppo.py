@@ -1,0 +1,385 @@
+"""`ego_pose train-policy`: PPO for the physics policy (ours, or the EgoPose baseline).
+
+Per iteration, ``workers`` processes each run their own environment for
+``samples_per_iter / workers`` control steps with the current policy (Gaussian, fixed log std,
+the mean evaluated with numpy), and send back observations, actions, rewards and flags. The
+main process then computes the values, generalised advantage estimates (which bootstrap
+through a truncation, and stop at a termination), and runs ``epochs`` passes of the clipped
+surrogate objective over minibatches, with a separate value loss and optimiser. Observations
+are normalised by running statistics (kept in the checkpoint); the workers use the statistics
+of the start of the iteration.
+
+The checkpoint (atomic) is written every ``checkpoint_every`` iterations and at the end;
+``--resume`` continues from it, within the same total budget (``max_minutes`` of wall time and
+``iterations``, counted over all runs). Curves of reward, episode length and the five terms go
+to ``<out>.curves.png``, and the per-iteration log to ``<out>.train.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ego_pose_ros.configfile import from_yaml
+from ego_pose_ros.dynamics import policy as pol
+from ego_pose_ros.dynamics.env import EgoPoseEnv, EnvConfig
+from ego_pose_ros.dynamics.reference import TakeReference
+from ego_pose_ros.dynamics.reward import TERMS
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    variant: str = "ours"
+    """ours: residual on the kinematic pose, with objects and the kinematic target in the state;
+    egopose: the action is the PD target, the state is the humanoid and phi only."""
+    seed: int = 0
+    """Seeds torch, the workers' environments and their action noise."""
+    workers: int = 2
+    """Rollout processes."""
+    samples_per_iter: int = 4096
+    """Control steps collected per iteration, over all workers."""
+    iterations: int = 1000
+    """Upper bound on iterations, over all resumed runs."""
+    max_minutes: float = 60.0
+    """Wall-clock budget in minutes, over all resumed runs together."""
+    epochs: int = 10
+    """Passes over an iteration's samples."""
+    minibatch: int = 512
+    gamma: float = 0.95
+    lam: float = 0.95
+    """GAE lambda."""
+    clip: float = 0.2
+    """PPO ratio clip."""
+    policy_lr: float = 5e-5
+    value_lr: float = 3e-4
+    max_grad_norm: float = 1.0
+    log_std: float = -2.3
+    """Fixed log standard deviation of every action dimension (std 0.10 rad)."""
+    hidden: tuple = (300, 200)
+    """Hidden widths of both MLPs."""
+    obs_clip: float = 5.0
+    """Normalised observations are clipped to +-obs_clip."""
+    value_warmup_iters: int = 2
+    """Iterations at the start that train the value function only."""
+    horizon: int = 90
+    """Control steps per episode window."""
+    max_root_error_m: float = 0.5
+    """Episode ends when the root strays farther than this from the truth."""
+    start_frames: tuple = ()
+    """Start episodes at these frames only (empty: reference state initialisation anywhere)."""
+    checkpoint_every: int = 10
+    threads: int = 2
+    """torch CPU threads of the main process."""
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "PPOConfig":
+        return from_yaml(cls, path)
+
+    def env_config(self) -> EnvConfig:
+        return EnvConfig(horizon=self.horizon, max_root_error_m=self.max_root_error_m,
+                         start_frames=tuple(self.start_frames))
+
+
+def gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,
+        terminated: np.ndarray, ends: np.ndarray, gamma: float, lam: float):
+    """Advantages and returns of one worker's segment, in time order.
+
+    ``next_values[t]`` is V(s_{t+1}) of the state the step led to (the last state of an
+    episode that was truncated, not the first of the next one); ``terminated[t]`` zeroes it;
+    ``ends[t]`` (terminated, truncated, or the segment's last step) stops the recursion.
+    """
+    adv = np.zeros(len(rewards))
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        delta = rewards[t] + gamma * next_values[t] * (1.0 - terminated[t]) - values[t]
+        running = delta + gamma * lam * (1.0 - ends[t]) * running
+        adv[t] = running
+    return adv, adv + values
+
+
+class RunningStats:
+    """Mean and variance over every observation seen (parallel update of Chan et al.)."""
+
+    def __init__(self, dim: int):
+        self.mean, self.var, self.count = np.zeros(dim), np.ones(dim), 1e-4
+
+    def update(self, x: np.ndarray) -> None:
+        m, v, n = x.mean(0), x.var(0), len(x)
+        delta, total = m - self.mean, self.count + n
+        self.mean = self.mean + delta * n / total
+        self.var = (self.var * self.count + v * n + delta ** 2 * self.count * n / total) / total
+        self.count = total
+
+
+# -- rollout workers -------------------------------------------------------------------------
+def _worker(conn, ref_paths: list[str], variant: str, env_cfg: dict, seed: int) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    torch.set_num_threads(1)
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.humanoid.model import load_model
+
+    layout = JointLayout.from_model(load_model())
+    env = EgoPoseEnv([TakeReference.load(Path(p)) for p in ref_paths], layout, variant,
+                     EnvConfig.from_dict(env_cfg))
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    ep_ret, ep_len = 0.0, 0
+    while True:
+        msg = conn.recv()
+        if msg is None:
+            break
+        weights, mean, var, clip, log_std, n = msg
+        mlp, norm = pol.NumpyMLP(weights), pol.Normaliser(mean, var, clip)
+        D, A = len(obs), env.action_space.shape[0]
+        buf = {"obs": np.empty((n, D), np.float32), "next_obs": np.empty((n, D), np.float32),
+               "act": np.empty((n, A), np.float32), "rew": np.empty(n),
+               "term": np.zeros(n), "end": np.zeros(n), "terms": np.empty((n, len(TERMS)))}
+        episodes = []
+        t0 = time.perf_counter()
+        for k in range(n):
+            a = mlp(norm(obs.astype(float))) + np.exp(log_std) * rng.standard_normal(A)
+            nobs, r, term, trunc, info = env.step(a)
+            buf["obs"][k], buf["next_obs"][k], buf["act"][k], buf["rew"][k] = obs, nobs, a, r
+            buf["terms"][k] = [info["reward_terms"][t] for t in TERMS]
+            ep_ret += r
+            ep_len += 1
+            if term or trunc:
+                buf["term"][k], buf["end"][k] = float(term), 1.0
+                episodes.append((ep_ret, ep_len, bool(info["fell"])))
+                ep_ret, ep_len = 0.0, 0
+                obs, _ = env.reset()
+            else:
+                obs = nobs
+        buf["end"][-1] = 1.0
+        buf["episodes"] = episodes
+        buf["seconds"] = time.perf_counter() - t0
+        conn.send(buf)
+
+
+class WorkerPool:
+    def __init__(self, ref_paths: list[Path], variant: str, env_cfg: EnvConfig, workers: int,
+                 seed: int):
+        ctx = mp.get_context("spawn")
+        self.conns, self.procs = [], []
+        for w in range(workers):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_worker, args=(child, [str(r) for r in ref_paths], variant,
+                                                  env_cfg.to_dict(), seed * 1000 + w),
+                            daemon=True)
+            p.start()
+            self.conns.append(parent)
+            self.procs.append(p)
+
+    def collect(self, weights, mean, var, clip, log_std, total: int) -> list[dict]:
+        n = int(np.ceil(total / len(self.conns)))
+        for c in self.conns:
+            c.send((weights, mean, var, clip, log_std, n))
+        return [c.recv() for c in self.conns]
+
+    def close(self) -> None:
+        for c in self.conns:
+            try:
+                c.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self.procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.kill()
+
+
+# -- training --------------------------------------------------------------------------------
+def _numpy_weights(net: torch.nn.Module) -> dict:
+    return {k: v.detach().numpy().copy() for k, v in net.mean.state_dict().items()}
+
+
+def _plain(d: dict) -> dict:
+    """A dict of plain Python values (tuples as lists), as weights-only loading needs."""
+    return {k: _plain(v) if isinstance(v, dict) else list(v) if isinstance(v, tuple) else v
+            for k, v in d.items()}
+
+
+def make_payload(cfg: PPOConfig, obs_layout, joint_names, policy_net, value_net, stats,
+                 extra: dict) -> dict:
+    return {"format": pol.FORMAT, "version": pol.VERSION, "variant": cfg.variant,
+            "obs_layout": obs_layout.describe(), "joint_names": list(joint_names),
+            "hidden": list(cfg.hidden), "log_std": float(cfg.log_std),
+            "policy": {f"mean.{k}": v for k, v in policy_net.mean.state_dict().items()},
+            "value": value_net.state_dict(),
+            "obs_mean": torch.tensor(stats.mean, dtype=torch.float64),
+            "obs_var": torch.tensor(stats.var, dtype=torch.float64),
+            "obs_count": float(stats.count), "obs_clip": float(cfg.obs_clip),
+            "env_config": _plain(cfg.env_config().to_dict()),
+            "config": _plain(asdict(cfg)),
+            **extra}
+
+
+def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
+                 log=print, meta: dict | None = None) -> dict:
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.humanoid.model import load_model
+
+    out = Path(out)
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    layout = JointLayout.from_model(load_model())
+    probe = EgoPoseEnv([TakeReference.load(ref_paths[0])], layout, cfg.variant,
+                       cfg.env_config())
+    obs_layout, D, A = probe.obs_layout, probe.obs_layout.dim, layout.num_joints
+    policy_net = pol.PolicyNet(D, A, tuple(cfg.hidden))
+    value_net = pol.ValueNet(D, tuple(cfg.hidden))
+    opt_pi = torch.optim.Adam(policy_net.parameters(), lr=cfg.policy_lr)
+    opt_v = torch.optim.Adam(value_net.parameters(), lr=cfg.value_lr)
+    stats = RunningStats(D)
+    history: list[dict] = []
+    start_iter, elapsed_before = 0, 0.0
+    if resume and out.is_file():
+        payload = pol.load(out, layout.joint_names)
+        if payload["variant"] != cfg.variant:
+            raise ValueError(f"{out}: a {payload['variant']} checkpoint cannot resume as "
+                             f"{cfg.variant}")
+        policy_net.mean.load_state_dict({k.split(".", 1)[1]: v
+                                         for k, v in payload["policy"].items()})
+        value_net.load_state_dict(payload["value"])
+        opt_pi.load_state_dict(payload["opt_policy"])
+        opt_v.load_state_dict(payload["opt_value"])
+        stats.mean, stats.var = payload["obs_mean"].numpy(), payload["obs_var"].numpy()
+        stats.count = payload["obs_count"]
+        history = json.loads(payload["history"])
+        start_iter, elapsed_before = payload["iteration"], payload["wall_seconds"]
+        log(f"resuming {out} at iteration {start_iter} ({elapsed_before / 60:.1f} min spent)")
+        torch.manual_seed(cfg.seed + start_iter)
+    pool = WorkerPool(ref_paths, cfg.variant, cfg.env_config(), cfg.workers,
+                      cfg.seed + 7919 * start_iter)
+    t_start = time.perf_counter()
+    it = start_iter
+
+    def elapsed() -> float:
+        return elapsed_before + time.perf_counter() - t_start
+
+    def checkpoint() -> None:
+        extra = {"iteration": it, "wall_seconds": elapsed(), "history": json.dumps(history),
+                 "opt_policy": opt_pi.state_dict(), "opt_value": opt_v.state_dict(),
+                 "samples": int(sum(h["samples"] for h in history)),
+                 "machine": f"{platform.processor() or platform.machine()}, "
+                            f"{os.cpu_count()} cores", **(meta or {})}
+        pol.save(out, make_payload(cfg, obs_layout, layout.joint_names, policy_net,
+                                   value_net, stats, extra))
+
+    try:
+        while it < cfg.iterations and elapsed() < cfg.max_minutes * 60:
+            t_iter = time.perf_counter()
+            batches = pool.collect(_numpy_weights(policy_net), stats.mean, stats.var,
+                                   cfg.obs_clip, cfg.log_std, cfg.samples_per_iter)
+            t_collect = time.perf_counter() - t_iter
+            norm = pol.Normaliser(stats.mean, stats.var, cfg.obs_clip)
+            obs_raw = np.concatenate([b["obs"] for b in batches])
+            obs = torch.tensor(norm(obs_raw.astype(float)), dtype=torch.float32)
+            nxt = torch.tensor(norm(np.concatenate([b["next_obs"] for b in batches])
+                                    .astype(float)), dtype=torch.float32)
+            act = torch.tensor(np.concatenate([b["act"] for b in batches]))
+            with torch.no_grad():
+                v, v_next = value_net(obs).numpy(), value_net(nxt).numpy()
+                old_mean = policy_net(obs)
+            adv, ret, start = [], [], 0
+            for b in batches:
+                n = len(b["rew"])
+                a_, r_ = gae(b["rew"], v[start:start + n], v_next[start:start + n], b["term"],
+                             b["end"], cfg.gamma, cfg.lam)
+                adv.append(a_)
+                ret.append(r_)
+                start += n
+            adv = torch.tensor(np.concatenate(adv), dtype=torch.float32)
+            ret = torch.tensor(np.concatenate(ret), dtype=torch.float32)
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            inv_var = float(np.exp(-2 * cfg.log_std))
+            old_logp = -0.5 * inv_var * ((act - old_mean) ** 2).sum(1)
+            N = len(adv)
+            train_pi = it >= cfg.value_warmup_iters
+            clip_frac, pi_loss_sum, v_loss_sum, steps = 0.0, 0.0, 0.0, 0
+            for _ in range(cfg.epochs):
+                for idx in torch.randperm(N).split(cfg.minibatch):
+                    v_loss = ((value_net(obs[idx]) - ret[idx]) ** 2).mean()
+                    opt_v.zero_grad()
+                    v_loss.backward()
+                    torch.nn.utils.clip_grad_norm_(value_net.parameters(), cfg.max_grad_norm)
+                    opt_v.step()
+                    v_loss_sum += float(v_loss.detach())
+                    if train_pi:
+                        logp = -0.5 * inv_var * ((act[idx] - policy_net(obs[idx])) ** 2).sum(1)
+                        ratio = torch.exp(logp - old_logp[idx])
+                        surr = torch.min(ratio * adv[idx],
+                                         ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv[idx])
+                        pi_loss = -surr.mean()
+                        opt_pi.zero_grad()
+                        pi_loss.backward()
+                        torch.nn.utils.clip_grad_norm_(policy_net.parameters(),
+                                                       cfg.max_grad_norm)
+                        opt_pi.step()
+                        pi_loss_sum += float(pi_loss.detach())
+                        clip_frac += float(((ratio - 1).abs() > cfg.clip).float().mean())
+                    steps += 1
+            stats.update(obs_raw.astype(float))
+            episodes = [e for b in batches for e in b["episodes"]]
+            terms = np.concatenate([b["terms"] for b in batches]).mean(0)
+            it += 1
+            seconds = time.perf_counter() - t_iter
+            row = {"iteration": it, "samples": N, "reward": float(np.mean(
+                np.concatenate([b["rew"] for b in batches]))),
+                "episode_return": float(np.mean([e[0] for e in episodes])) if episodes else None,
+                "episode_length": float(np.mean([e[1] for e in episodes])) if episodes else None,
+                "episodes": len(episodes), "falls": int(sum(e[2] for e in episodes)),
+                **{t: float(x) for t, x in zip(TERMS, terms)},
+                "value_loss": v_loss_sum / steps, "policy_loss": pi_loss_sum / steps,
+                "clip_fraction": clip_frac / steps, "collect_s": t_collect,
+                "iteration_s": seconds, "samples_per_s": N / t_collect,
+                "wall_minutes": elapsed() / 60}
+            history.append(row)
+            log(f"it {it:4d}  reward {row['reward']:.3f}  ep_len {row['episode_length'] or 0:5.1f}"
+                f"  falls {row['falls']:3d}/{row['episodes']:3d}  v_loss {row['value_loss']:.4f}"
+                f"  clip {row['clip_fraction']:.3f}  {row['samples_per_s']:.0f} samples/s"
+                f"  {row['wall_minutes']:.1f} min")
+            if it % cfg.checkpoint_every == 0:
+                checkpoint()
+                write_curves(history, out)
+    finally:
+        pool.close()
+    checkpoint()
+    write_curves(history, out)
+    Path(str(out.with_suffix("")) + ".train.json").write_text(json.dumps(
+        {"config": asdict(cfg), "history": history, "wall_seconds": elapsed()}, indent=1))
+    return {"iterations": it, "wall_seconds": elapsed(), "history": history}
+
+
+def write_curves(history: list[dict], out: Path) -> None:
+    if not history:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    samples = np.cumsum([h["samples"] for h in history]) / 1e6
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
+    ax[0].plot(samples, [h["reward"] for h in history])
+    ax[0].set(xlabel="samples (M)", ylabel="mean reward per step", title="reward")
+    ax[1].plot(samples, [h["episode_length"] or 0 for h in history])
+    ax[1].set(xlabel="samples (M)", ylabel="control steps", title="episode length")
+    for t in TERMS:
+        ax[2].plot(samples, [h[t] for h in history], label=t)
+    ax[2].set(xlabel="samples (M)", title="reward terms")
+    ax[2].legend()
+    fig.tight_layout()
+    path = Path(str(out.with_suffix("")) + ".curves.png")
+    tmp = path.with_name(path.name + ".partial.png")
+    fig.savefig(tmp, dpi=80)
+    plt.close(fig)
+    tmp.replace(path)

@@ -1,0 +1,158 @@
+"""What the policy environment needs of one take, as arrays at 30 fps, computed once.
+
+A :class:`TakeReference` holds the ground truth (qpos, qvel and the quantities the rewards
+compare: each body's rotation relative to its parent, end effectors relative to the root), the
+kinematic targets the shipped regressor gives for the take (as at test time: PoseReg run on
+the take's flow from the first frame's true root position and heading), the visual context
+phi_t, and the objects (descriptions, and the true pose of each object at every frame).
+
+``load_references`` builds them for a split and keeps each in
+``<data>/cache/policy/<kinematic checkpoint digest>/<take>.npz``, so training workers and
+evaluation read small files instead of decoding images again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ego_pose_ros.dataset.reader import TakeData, read_take, take_paths
+from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
+from ego_pose_ros.humanoid.layout import JointLayout
+
+FPS = 30.0
+
+
+@dataclass
+class TakeReference:
+    take_id: str
+    action: str
+    objects: list[dict]  # SceneObject descriptions, true poses at frame 0
+    gt_qpos: np.ndarray  # (T, nq)
+    gt_qvel: np.ndarray  # (T, nv), MuJoCo convention (root angular velocity in the body frame)
+    gt_local_quat: np.ndarray  # (T, B-1, 4) x y z w: each non-root body relative to its parent
+    gt_ee: np.ndarray  # (T, E, 3) end effectors relative to the root, in its heading frame
+    kin_qpos: np.ndarray  # (T, nq) kinematic pose q_bar_t
+    kin_joint_vel: np.ndarray  # (T, J) kinematic joint velocities
+    phi: np.ndarray  # (T, H) visual context
+    object_position: dict[str, np.ndarray]  # name -> (T, 3) true pose per frame
+    object_quat: dict[str, np.ndarray]  # name -> (T, 4) w x y z
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.gt_qpos)
+
+    def save(self, path: Path) -> None:
+        arrays = {k: getattr(self, k) for k in ("gt_qpos", "gt_qvel", "gt_local_quat", "gt_ee",
+                                                "kin_qpos", "kin_joint_vel", "phi")}
+        for name in self.object_position:
+            arrays[f"objpos__{name}"] = self.object_position[name]
+            arrays[f"objquat__{name}"] = self.object_quat[name]
+        meta = json.dumps({"take_id": self.take_id, "action": self.action,
+                           "objects": self.objects})
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".partial.npz")
+        np.savez_compressed(tmp, meta=np.array(meta), **arrays)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path) -> "TakeReference":
+        with np.load(path) as z:
+            meta = json.loads(str(z["meta"]))
+            pos = {k.split("__", 1)[1]: z[k] for k in z.files if k.startswith("objpos__")}
+            quat = {k.split("__", 1)[1]: z[k] for k in z.files if k.startswith("objquat__")}
+            return cls(meta["take_id"], meta["action"], meta["objects"], z["gt_qpos"],
+                       z["gt_qvel"], z["gt_local_quat"], z["gt_ee"], z["kin_qpos"],
+                       z["kin_joint_vel"], z["phi"], pos, quat)
+
+
+def local_body_quats(model: mujoco.MjModel, layout: JointLayout, xquat: np.ndarray) -> np.ndarray:
+    """(..., nbody, 4) world body quaternions (w x y z) -> (..., B-1, 4) x y z w rotations of
+    the humanoid's non-root bodies relative to their parents (parent^-1 * body).
+
+    Written out with numpy rather than scipy's Rotation: it runs at every control step of
+    training, where Rotation's per-call overhead was 20% of the step (cProfile)."""
+    ids = layout.body_ids[1:]
+    b = xquat[..., ids, :]
+    p = xquat[..., model.body_parentid[ids], :]
+    pw, pv = p[..., :1], -p[..., 1:]  # conjugate of the parent
+    bw, bv = b[..., :1], b[..., 1:]
+    w = pw * bw - np.sum(pv * bv, axis=-1, keepdims=True)
+    v = pw * bv + bw * pv + np.cross(pv, bv)
+    return np.concatenate([v, w], axis=-1)
+
+
+def root_relative(points: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray) -> np.ndarray:
+    """(..., P, 3) world points -> relative to the root, in the root's heading frame."""
+    w, x, y, z = np.moveaxis(np.asarray(root_quat, float), -1, 0)
+    yaw = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))  # heading of the x axis
+    c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
+    d = points - root_pos[..., None, :]
+    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]],
+                    axis=-1)
+
+
+def ground_truth_arrays(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray):
+    """(local quats (T, B-1, 4), end effectors (T, E, 3)) of a qpos sequence."""
+    data = mujoco.MjData(model)
+    xquat = np.empty((len(qpos), model.nbody, 4))
+    ee = np.empty((len(qpos), len(layout.end_effector_ids), 3))
+    for t, q in enumerate(qpos):
+        data.qpos[:layout.nq] = q
+        mujoco.mj_kinematics(model, data)
+        xquat[t] = data.xquat
+        ee[t] = data.xpos[layout.end_effector_ids]
+    return (local_body_quats(model, layout, xquat),
+            root_relative(ee, layout.root_pos(qpos), layout.root_quat(qpos)))
+
+
+def build_reference(take: TakeData, model: mujoco.MjModel, layout: JointLayout, estimator,
+                    flows: np.ndarray) -> TakeReference:
+    kin_qpos, states, phi = estimator.estimate_sequence(flows, take.qpos[0])
+    local, ee = ground_truth_arrays(model, layout, take.qpos)
+    return TakeReference(
+        take.take_id, take.action, list(take.info.get("objects", [])),
+        take.qpos, finite_difference_qvel(model, take.qpos, 1.0 / FPS), local, ee,
+        kin_qpos, states[:, estimator.sl.joint_vel], phi.astype(np.float32),
+        {n: np.asarray(o["position"], float) for n, o in take.objects.items()},
+        {n: np.asarray(o["quat_wxyz"], float) for n, o in take.objects.items()})
+
+
+def checkpoint_digest(path: str | Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:12]
+
+
+def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Path | None = None,
+                    progress: bool = False) -> list[Path]:
+    """The cached reference of every take of a split ("train", "test" or None for all),
+    computed where missing."""
+    from tqdm import tqdm
+
+    from ego_pose_ros.humanoid.model import load_model
+    from ego_pose_ros.kinematic.flow import cached_flow
+    from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT, KinematicEstimator
+
+    data_dir = Path(data_dir)
+    kinematic = Path(kinematic or DEFAULT_CHECKPOINT)
+    cache = data_dir / "cache" / "policy" / checkpoint_digest(kinematic)
+    takes = take_paths(data_dir, split)
+    if not takes:
+        raise ValueError(f"{data_dir}: no takes in split {split or 'all'!r}")
+    out, model, layout, estimator = [], None, None, None
+    for path in tqdm(takes, unit="take", desc="references", disable=not progress):
+        target = cache / f"{path.name}.npz"
+        if not target.is_file():
+            if estimator is None:
+                model = load_model()
+                layout = JointLayout.from_model(model)
+                estimator = KinematicEstimator.from_checkpoint(kinematic, layout)
+            take = read_take(path, layout, images=False)
+            flows = cached_flow(path, data_dir / "cache" / "flow")
+            build_reference(take, model, layout, estimator, flows).save(target)
+        out.append(target)
+    return out

@@ -1,0 +1,92 @@
+"""The simulated scene of a take: the humanoid under PD control among the take's objects.
+
+Chairs and obstacles are fixed bodies where the scene was built; a box is a free body that
+the humanoid can push. Used by the training environment (objects where they truly are) and by
+the inference runner (objects where the object-pose estimator put them).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ego_pose_ros.dynamics.observation import ObjectState
+from ego_pose_ros.dynamics.tracking import PDTracker
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.scene.assemble import build_scene
+from ego_pose_ros.scene.objects import SceneObject
+
+
+def _bounding_box(obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.min([np.subtract(p.centre, p.half) for p in obj.parts], axis=0)
+    hi = np.max([np.add(p.centre, p.half) for p in obj.parts], axis=0)
+    return (lo + hi) / 2, (hi - lo) / 2
+
+
+class SceneSim:
+    """``physics_hz`` and ``substeps``: the physics step (1 / physics_hz s) and how many make one
+    30 Hz control step (substeps / physics_hz must be 1/30 s)."""
+
+    def __init__(self, objects: list[SceneObject], layout: JointLayout,
+                 physics_hz: float = 150.0, substeps: int = 5):
+        if abs(substeps / physics_hz - 1 / 30) > 1e-9:
+            raise ValueError(f"{substeps} substeps at {physics_hz} Hz make a control step of "
+                             f"{substeps / physics_hz:.4f} s; expected 1/30 s")
+        self.objects = list(objects)
+        self.layout = layout
+        self.model, self.object_layout = build_scene(self.objects)
+        self.model.opt.timestep = 1.0 / physics_hz
+        self.tracker = PDTracker(self.model, layout, substeps)
+        self.data = self.tracker.data
+        self._boxes = [_bounding_box(o) for o in self.objects]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(o.name for o in self.objects)
+
+    @property
+    def dt(self) -> float:
+        return self.tracker.dt
+
+    def reset(self, qpos: np.ndarray, qvel: np.ndarray | None = None,
+              object_poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+        """The humanoid's state, and where each free object is (at rest)."""
+        d = self.data
+        for name, adr in self.object_layout.free_qpos.items():
+            if object_poses and name in object_poses:
+                pos, quat = object_poses[name]
+                d.qpos[adr:adr + 3] = pos
+                d.qpos[adr + 3:adr + 7] = quat
+            dof = int(self.model.jnt_dofadr[self.model.joint(f"{name}_free").id])
+            d.qvel[dof:dof + 6] = 0.0
+        self.tracker.reset(qpos, qvel)
+
+    def step(self, target_angles: np.ndarray) -> bool:
+        """One control step of PD tracking; True when the humanoid has fallen."""
+        self.tracker.step(target_angles)
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.tracker.fallen()
+
+    def qpos(self) -> np.ndarray:
+        return self.tracker.humanoid_qpos()
+
+    def qvel(self) -> np.ndarray:
+        return self.tracker.humanoid_qvel()
+
+    def body_pos(self) -> np.ndarray:
+        return self.data.xpos[self.layout.body_ids]
+
+    def body_quat(self) -> np.ndarray:
+        return self.data.xquat[self.layout.body_ids]
+
+    def object_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        return {n: (self.data.xpos[b].copy(), self.data.xquat[b].copy())
+                for n, b in zip(self.object_layout.names, self.object_layout.body_ids)}
+
+    def object_states(self) -> list[ObjectState]:
+        out = []
+        for obj, (centre, half), b in zip(self.objects, self._boxes, self.object_layout.body_ids):
+            R = self.data.xmat[b].reshape(3, 3)
+            out.append(ObjectState(obj.kind, self.data.xpos[b] + R @ centre,
+                                   float(np.arctan2(R[1, 0], R[0, 0])), half))
+        return out

@@ -1,0 +1,128 @@
+"""The policy environment: PD equivalence of a zero residual, reward terms, invariants."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ego_pose_ros.dynamics import reward as rw
+from ego_pose_ros.dynamics.env import EgoPoseEnv, EnvConfig
+from ego_pose_ros.dynamics.reference import TakeReference
+from ego_pose_ros.dynamics.sim import SceneSim
+from ego_pose_ros.scene.objects import SceneObject
+
+
+@pytest.fixture(scope="module")
+def refs(sample_refs):
+    return [TakeReference.load(p) for p in sample_refs]
+
+
+def test_zero_residual_is_pd_tracking_of_the_kinematic_pose(refs, layout):
+    env = EgoPoseEnv(refs, layout, "ours")
+    env.reset(seed=0, options={"take": 0, "frame": 10})
+    ref = refs[0]
+    sim = SceneSim([SceneObject.from_description(d) for d in ref.objects], layout)
+    sim.reset(ref.gt_qpos[10], ref.gt_qvel[10])
+    for t in range(11, 21):
+        _, _, term, _, _ = env.step(np.zeros(layout.num_joints))
+        target = np.clip(layout.joint_angles(ref.kin_qpos[t]), layout.joint_range[:, 0],
+                         layout.joint_range[:, 1])
+        sim.step(target)
+        np.testing.assert_allclose(env.sim.qpos(), sim.qpos(), atol=1e-9)
+        if term:
+            break
+
+
+def test_a_residual_changes_the_motion(refs, layout):
+    env = EgoPoseEnv(refs, layout, "ours")
+    env.reset(options={"take": 0, "frame": 10})
+    env.step(np.zeros(layout.num_joints))
+    a = env.sim.qpos()
+    env.reset(options={"take": 0, "frame": 10})
+    env.step(np.full(layout.num_joints, 0.2))
+    assert np.abs(env.sim.qpos() - a).max() > 1e-3
+
+
+def test_reward_terms_are_one_at_a_perfect_match_and_add_up(refs, layout):
+    env = EgoPoseEnv(refs, layout, "ours")
+    for take, frame in ((0, 5), (1, 40), (2, 77)):
+        env.reset(options={"take": take, "frame": frame})
+        terms = env.terms()  # the simulated state is the ground truth of this frame
+        assert set(terms) == set(rw.TERMS)
+        for name, value in terms.items():
+            assert value == pytest.approx(1.0, abs=1e-6), name
+    _, reward, _, _, info = env.step(np.zeros(layout.num_joints))
+    w = dataclasses.asdict(env.config.weights)
+    assert reward == pytest.approx(sum(w[k] * v for k, v in info["reward_terms"].items()))
+    assert 0.0 <= reward < 1.0
+    assert all(0.0 < v < 1.0 for v in info["reward_terms"].values())
+
+
+def test_reward_terms_against_hand_computed_values():
+    I = np.array([[0.0, 0.0, 0.0, 1.0]])  # x y z w
+    rz = np.array([[0.0, 0.0, np.sin(0.05), np.cos(0.05)]])  # 0.1 rad about z
+    t = rw.reward_terms(rz, I, [[0.1, 0, 0]], [[0, 0, 0]], [1.0, 0, 0], [0, 0, 0],
+                        [0, 0, 1.0], [0, 0, 0], [1, 0, 0, 0], [np.cos(0.1), 0, 0, np.sin(0.1)],
+                        [0, 0, 1.0], [0, 0.1, 1.0])
+    assert t["r_p"] == pytest.approx(np.exp(-5.0 * 0.1 ** 2))
+    assert t["r_e"] == pytest.approx(np.exp(-4.5 * 0.01))
+    assert t["r_rv"] == pytest.approx(np.exp(-1.0 - 0.1))
+    assert t["r_rq"] == pytest.approx(np.exp(-40 * 0.2 ** 2))
+    assert t["r_rp"] == pytest.approx(np.exp(-45 * 0.01))
+    with pytest.raises(ValueError, match="sum to 1"):
+        rw.RewardWeights(r_p=0.9)
+
+
+def test_env_invariants(refs, layout):
+    env = EgoPoseEnv(refs, layout, "ours")
+    assert env.dt == pytest.approx(1 / 30)
+    assert env.sim is None
+    obs, info = env.reset(seed=3)
+    assert env.sim.dt == pytest.approx(15 / 450)
+    assert obs.shape == env.observation_space.shape == (env.obs_layout.dim,)
+    assert env.observation_space.contains(obs)
+    assert env.action_space.shape == (layout.num_joints,)
+    parts = env.obs_layout.parts()
+    assert list(parts) == ["z", "phi", "o", "q_bar"]
+    assert parts["q_bar"].stop == env.obs_layout.dim
+    # the same seed draws the same window and state
+    again, info2 = EgoPoseEnv(refs, layout, "ours").reset(seed=3)
+    assert info == info2
+    np.testing.assert_array_equal(obs, again)
+    # objects appear in the state: the sit take's chair is in the first slot
+    env.reset(options={"take": 0, "frame": 0})
+    o = env._observation()[parts["o"]]
+    assert o[0] == 1.0 and o[1] == 1.0  # present, a chair
+    base = EgoPoseEnv(refs, layout, "egopose")
+    assert list(base.obs_layout.parts()) == ["z", "phi"]
+    assert base.reset(seed=0)[0].shape == (base.obs_layout.dim,)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))
+    with pytest.raises(ValueError, match="start frame"):
+        env.reset(options={"take": 0, "frame": refs[0].num_frames})
+
+
+def test_truncation_at_the_horizon_and_termination_when_lost(refs, layout):
+    env = EgoPoseEnv(refs, layout, "ours", EnvConfig(horizon=3))
+    env.reset(options={"take": 1, "frame": 20})
+    flags = [env.step(np.zeros(layout.num_joints))[2:4] for _ in range(3)]
+    assert flags == [(False, False), (False, False), (False, True)]
+    env.reset(options={"take": 1, "frame": refs[1].num_frames - 2})
+    assert env.step(np.zeros(layout.num_joints))[3]  # the take's last frame truncates
+    strict = EgoPoseEnv(refs, layout, "ours", EnvConfig(max_root_error_m=1e-9))
+    strict.reset(options={"take": 1, "frame": 20})
+    _, _, term, trunc, info = strict.step(np.zeros(layout.num_joints))
+    assert term and not trunc and info["lost"]
+
+
+def test_a_fall_terminates(refs, layout):
+    env = EgoPoseEnv(refs, layout, "ours")
+    env.reset(options={"take": 1, "frame": 20})
+    q = env.sim.qpos()
+    q[2] = 0.15  # lying on the floor, on its side
+    q[3:7] = [np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]
+    env.sim.reset(q)
+    _, _, term, _, info = env.step(np.zeros(layout.num_joints))
+    assert term and info["fell"]

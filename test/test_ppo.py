@@ -1,0 +1,108 @@
+"""PPO: GAE against a hand-computed case, a tiny run that learns, checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ego_pose_ros.dynamics import policy as pol
+from ego_pose_ros.dynamics.env import EgoPoseEnv, EnvConfig
+from ego_pose_ros.dynamics.ppo import PPOConfig, RunningStats, gae, train_policy
+from ego_pose_ros.dynamics.reference import TakeReference
+from ego_pose_ros.kinematic.checkpoint import CheckpointError
+
+
+def test_gae_hand_computed():
+    # two episodes in one segment: steps 0-1 truncated after step 1, step 2 terminated
+    r = np.array([1.0, 2.0, 3.0])
+    v = np.array([0.5, 0.4, 0.3])
+    v_next = np.array([0.4, 9.0, 7.0])  # V(s1), V(final state of episode 1), V(after step 2)
+    term = np.array([0.0, 0.0, 1.0])
+    end = np.array([0.0, 1.0, 1.0])
+    g, lam = 0.9, 0.8
+    d1 = 2.0 + g * 9.0 - 0.4  # truncation: bootstrap on the final state's value
+    d0 = 1.0 + g * 0.4 - 0.5
+    d2 = 3.0 - 0.3  # termination: no bootstrap
+    adv, ret = gae(r, v, v_next, term, end, g, lam)
+    np.testing.assert_allclose(adv, [d0 + g * lam * d1, d1, d2])
+    np.testing.assert_allclose(ret, adv + v)
+
+
+def test_running_stats_match_numpy():
+    rng = np.random.default_rng(0)
+    x = rng.normal(3.0, 2.0, (1000, 4))
+    s = RunningStats(4)
+    for chunk in np.array_split(x, 7):
+        s.update(chunk)
+    np.testing.assert_allclose(s.mean, x.mean(0), atol=1e-4)
+    np.testing.assert_allclose(s.var, x.var(0), rtol=1e-3)
+
+
+def _mean_return(payload, refs, layout, windows) -> float:
+    runner_net = pol.NumpyMLP(payload["policy"])
+    norm = pol.Normaliser(payload["obs_mean"].numpy(), payload["obs_var"].numpy())
+    env = EgoPoseEnv(refs, layout, payload["variant"], EnvConfig(horizon=10))
+    total = 0.0
+    for take, frame in windows:
+        obs, _ = env.reset(options={"take": take, "frame": frame})
+        for _ in range(10):
+            obs, r, term, trunc, _ = env.step(runner_net(norm(obs.astype(float))))
+            total += r
+            if term or trunc:
+                break
+    return total / len(windows)
+
+
+def test_tiny_ppo_run_raises_the_return(sample_refs, layout, tmp_path):
+    refs = [TakeReference.load(p) for p in sample_refs[:1]]
+    # one 10-step window of the sit take, so that 12k samples give a clear signal
+    cfg = PPOConfig(variant="egopose", workers=2, samples_per_iter=1024, iterations=12,
+                    epochs=4, minibatch=256, policy_lr=3e-4, value_warmup_iters=1, horizon=10,
+                    start_frames=(40,), hidden=(64, 64), checkpoint_every=100, seed=1)
+    out = tmp_path / "tiny.pt"
+    summary = train_policy(sample_refs[:1], out, cfg, log=lambda *_: None)
+    assert summary["iterations"] == 12
+    assert (tmp_path / "tiny.curves.png").is_file() and (tmp_path / "tiny.train.json").is_file()
+    trained = pol.load(out, layout.joint_names)
+    untrained = dict(trained, policy={k: torch.zeros_like(v) if k.endswith(
+        ("4.weight", "4.bias")) else v for k, v in trained["policy"].items()})
+    before = _mean_return(untrained, refs, layout, [(0, 40)])
+    after = _mean_return(trained, refs, layout, [(0, 40)])
+    assert after > before + 0.25, (before, after)
+    # resume continues the count within the same budget
+    cfg2 = PPOConfig(**{**cfg.__dict__, "iterations": 13})
+    assert train_policy(sample_refs[:1], out, cfg2, resume=True,
+                        log=lambda *_: None)["iterations"] == 13
+    assert pol.load(out)["iteration"] == 13
+
+
+def test_checkpoint_round_trip_and_clear_errors(sample_refs, layout, tmp_path):
+    cfg = PPOConfig(workers=1, samples_per_iter=256, iterations=1, epochs=1, minibatch=128,
+                    value_warmup_iters=0, horizon=10)
+    out = tmp_path / "one.pt"
+    train_policy(sample_refs[:1], out, cfg, log=lambda *_: None)
+    payload = pol.load(out, layout.joint_names)
+    net = pol.PolicyNet(payload["obs_mean"].shape[0], layout.num_joints, tuple(payload["hidden"]))
+    net.mean.load_state_dict({k.split(".", 1)[1]: v for k, v in payload["policy"].items()})
+    x = np.random.default_rng(0).normal(size=(3, payload["obs_mean"].shape[0]))
+    np.testing.assert_allclose(pol.NumpyMLP(payload["policy"])(x),
+                               net(torch.tensor(x, dtype=torch.float32)).detach().numpy(),
+                               atol=1e-4)
+    with pytest.raises(CheckpointError, match="wrong joint layout"):
+        pol.load(out, layout.joint_names[:-1])
+    from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT
+
+    with pytest.raises(CheckpointError, match="expected a ego_pose_ros/policy checkpoint"):
+        pol.load(DEFAULT_CHECKPOINT)
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable"):
+        pol.load(junk)
+    bad = dict(payload, obs_mean=payload["obs_mean"][:-1])
+    pol.save(tmp_path / "bad.pt", bad)
+    with pytest.raises(CheckpointError, match="inputs"):
+        pol.load(tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="cannot resume"):
+        train_policy(sample_refs[:1], out, PPOConfig(**{**cfg.__dict__, "variant": "egopose"}),
+                     resume=True, log=lambda *_: None)
