@@ -221,12 +221,9 @@ def _run(args: argparse.Namespace) -> int:
     from ego_pose_ros.evaluation.run import RunError, format_metrics, run
     from ego_pose_ros.ros.recording import RecordingError
 
-    if args.policy:
-        print("error: --policy: no policy checkpoint exists yet; the physics node runs in its "
-              "zero_residual mode (PD tracking of the kinematic pose)", file=sys.stderr)
-        return 2
     try:
-        result = run(args.bag, Path(args.out), args.rate, render=not args.no_video)
+        result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
+                     policy=args.policy)
     except (RecordingError, RunError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -347,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
     p.add_argument("--rate", type=float, default=1.0,
                    help="playback rate (default 1.0); 0: as fast as the graph keeps up")
-    p.add_argument("--policy", help="policy checkpoint (none exists yet)")
+    p.add_argument("--policy", help="physics policy checkpoint (default: the shipped one)")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
     p.set_defaults(func=_run)
 

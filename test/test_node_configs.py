@@ -43,3 +43,20 @@ def test_invalid_and_wrongly_typed_parameters_are_refused():
     code, err = wait_exit(start("camera_vio_node", 78, "--params-file", config, "-p",
                                 "max_vio_gap_s:=1"), 30)  # an integer where a double belongs
     assert code == 2 and "max_vio_gap_s" in err
+
+
+def test_physics_node_modes_and_a_missing_checkpoint(tmp_path):
+    config = str(CONFIG / "physics_policy_node.yaml")
+    code, err = wait_exit(start("physics_policy_node", 79, "--params-file", config, "-p",
+                                f"checkpoint:={tmp_path / 'none.pt'}"), 30)
+    assert code == 2 and "no such policy checkpoint" in err
+    code, err = wait_exit(start("physics_policy_node", 79, "--params-file", config, "-p",
+                                "mode:=learned"), 30)
+    assert code == 2 and "mode must be one of" in err
+    proc = start("physics_policy_node", 79, "--params-file", config, "-p", "mode:=zero_residual")
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):
+            proc.wait(timeout=6)
+    finally:
+        code, err = stop(proc)
+    assert code == 0, err

@@ -13,7 +13,7 @@ import pytest
 from ego_pose_ros.evaluation import run as R
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
-LOOSE_MPJPE_MM = 1500.0  # PoseReg dead-reckons and zero-residual PD falls: a loose bound
+LOOSE_MPJPE_MM = 1500.0  # PoseReg dead-reckons and the humanoid falls now and then: loose
 
 
 def leftover_nodes() -> list[str]:
@@ -58,13 +58,18 @@ def test_metrics_json_and_video(result):
         assert set(row) >= {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "frames_in",
                             "frames_out", "fall_resets"}
         assert row["E_mpjpe"] < LOOSE_MPJPE_MM and row["fall_resets"] >= 0
-    assert summary["mode"] == "zero_residual"
+    assert summary["mode"] == "policy"  # the shipped policy checkpoint
     import imageio_ffmpeg
 
     reader = imageio_ffmpeg.read_frames(str(out / "estimate.mp4"))
     meta = next(reader)
     assert meta["size"] == (640, 240)
     assert sum(1 for _ in reader) == summary["frames_out"]
+
+
+def test_run_refuses_a_missing_policy(tmp_path):
+    with pytest.raises(R.RunError, match="no such policy checkpoint"):
+        R.run(SAMPLE, tmp_path, rate=1.0, policy=str(tmp_path / "none.pt"))
 
 
 def test_run_cli_refuses_a_bad_recording(tmp_path):

@@ -112,7 +112,8 @@ class Graph:
         return {n: self.stop(n) for n in order}
 
 
-def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) -> dict:
+def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
+              policy: str | None = None) -> dict:
     from ego_pose_ros.ros.watch import GraphWatch
 
     bag = Path(bag)
@@ -134,7 +135,10 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True) ->
         graph.start("recorder", "-p", f"output:={estimate_dir}", "-p",
                     "topics:=/ego/*,/diagnostics")
         for name in NODES:
-            graph.start(name)
+            if name == "physics_policy_node" and policy:
+                graph.start(name, "-p", f"checkpoint:={Path(policy).resolve()}")
+            else:
+                graph.start(name)
         missing = watch.wait_for(
             publishers={"/ego/flow": 1, "/ego/kinematic/joint_states": 1,
                         "/ego/pose/joint_states": 1},
@@ -303,10 +307,14 @@ def format_metrics(result: dict) -> str:
     return "\n".join(lines)
 
 
-def run(bag: Path | None, out: Path, rate: float, render: bool = True) -> dict:
+def run(bag: Path | None, out: Path, rate: float, render: bool = True,
+        policy: str | None = None) -> dict:
+    """``policy``: the physics node's checkpoint (None: the shipped one)."""
     bag = Path(bag) if bag else default_bag()
     out = Path(out)
-    live = run_graph(bag, out, rate)
+    if policy and not Path(policy).is_file():
+        raise RunError(f"{policy}: no such policy checkpoint")
+    live = run_graph(bag, out, rate, policy=policy)
     result = evaluate_run(bag, out, live)
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
     fd, tmp = tempfile.mkstemp(dir=out, suffix=".tmp")

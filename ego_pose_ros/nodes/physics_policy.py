@@ -1,7 +1,8 @@
-"""physics_policy_node: the simulated humanoid tracking the kinematic pose, among the objects.
+"""physics_policy_node: the simulated humanoid among the objects, driven by the policy.
 
 Subscribes  [reliable]:
   /ego/kinematic/joint_states, /ego/kinematic/root (kinematic_node): the target pose q_bar_t
+  /ego/kinematic/context (kinematic_node, 32FC1 1 x D): the visual context phi_t (mode policy)
   /ego/objects/<name>/pose (object_pose_node): where the objects are
   /take/info (std_msgs/String, transient-local): the objects' shapes
 Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
@@ -10,52 +11,52 @@ Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
   /ego/pose/bodies (geometry_msgs/PoseArray: every humanoid body, world, humanoid order)
   /ego/pose/skeleton (visualization_msgs/MarkerArray: joints and bones, for RViz/Foxglove)
   /ego/sim/objects/<name>/pose (geometry_msgs/PoseStamped: the simulated objects)
-  /diagnostics (mode, fall resets, step time)
+  /diagnostics (mode, checkpoint, fall resets, step time)
 Parameters:
-  mode (string, "zero_residual")  zero_residual: PD tracking of the kinematic pose with no
-      residual (the stand-in until a policy checkpoint exists; every output says so in
-      /diagnostics); "policy" is refused until the policy exists
-Per kinematic frame: 15 physics steps of 1/450 s with PD torques towards q_bar_t. A fall
-(head below 0.6 m) resets the humanoid to the kinematic pose and is counted.
+  mode (string, "policy")  policy: the residual policy of ``checkpoint`` on the kinematic pose;
+      zero_residual: plain PD tracking of the kinematic pose (the baseline)
+  checkpoint (string, "")  policy checkpoint; empty: the shipped one
+Per kinematic frame: one control step of the simulation (dynamics/policy.py, PolicyRunner).
+Objects enter the simulation where the estimator first puts them. A fall (head below 0.6 m)
+resets the humanoid to the kinematic pose and is counted.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ego_pose_ros.dynamics.tracking import PDTracker
+from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import Diagnostics
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
-from ego_pose_ros.scene.assemble import build_scene
 from ego_pose_ros.scene.objects import SceneObject
 
-MODES = ("zero_residual",)
+MODES = ("policy", "zero_residual")
 PENDING = 30
 
 
 @dataclass(frozen=True)
 class Params:
-    mode: str = "zero_residual"
+    mode: str = "policy"
+    checkpoint: str = ""
 
     def validate(self) -> str | None:
         if self.mode not in MODES:
-            return (f"mode must be one of {MODES} (no policy checkpoint exists yet), found "
-                    f"{self.mode!r}")
+            return f"mode must be one of {MODES}, found {self.mode!r}"
         return None
 
 
@@ -63,20 +64,26 @@ class PhysicsPolicyNode(Node):
     def __init__(self):
         super().__init__("physics_policy_node")
         self.params = declare(self, Params)
-        self.humanoid = load_model()
-        self.layout = JointLayout.from_model(self.humanoid)
+        humanoid = load_model()
+        self.layout = JointLayout.from_model(humanoid)
+        if self.params.mode == "policy":
+            path = self.params.checkpoint or str(DEFAULT_CHECKPOINT)
+            self.runner = PolicyRunner.from_checkpoint(path, self.layout)  # CheckpointError: exit 2
+            self.checkpoint = path
+        else:
+            self.runner = PolicyRunner(None, self.layout)
+            self.checkpoint = ""
+        self.needs_phi = self.runner.mean is not None
         self.objects: list[SceneObject] = []
         self.estimates: dict[str, tuple] = {}
-        self.tracker: PDTracker | None = None
-        self.scene_objects = None
-        self.placed: set[str] = set()
+        self.started = False
         self.joints: dict[int, tuple] = {}
         self.roots: dict[int, tuple] = {}
-        self.fall_resets = 0
+        self.contexts: dict[int, np.ndarray] = {}
         self.frames = 0
         self.step_ms: list[float] = []
         self.diag = Diagnostics(self)
-        self.diag.values["mode"] = self.params.mode
+        self.diag.values.update({"mode": self.params.mode, "checkpoint": self.checkpoint})
         self.joints_pub = self.create_publisher(JointState, "/ego/pose/joint_states", qos.PIPELINE)
         self.root_pub = self.create_publisher(PoseStamped, "/ego/pose/root", qos.PIPELINE)
         self.bodies_pub = self.create_publisher(PoseArray, "/ego/pose/bodies", qos.PIPELINE)
@@ -86,9 +93,13 @@ class PhysicsPolicyNode(Node):
         self.create_subscription(JointState, "/ego/kinematic/joint_states", self.on_joints,
                                  qos.PIPELINE)
         self.create_subscription(PoseStamped, "/ego/kinematic/root", self.on_root, qos.PIPELINE)
+        if self.needs_phi:
+            self.create_subscription(Image, "/ego/kinematic/context", self.on_context,
+                                     qos.PIPELINE)
         self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
-        self.parents = [int(self.humanoid.body_parentid[b]) for b in self.layout.body_ids]
-        self.get_logger().info(f"physics_policy_node in mode {self.params.mode}")
+        self.parents = [int(humanoid.body_parentid[b]) for b in self.layout.body_ids]
+        self.get_logger().info(f"physics_policy_node in mode {self.params.mode}"
+                               + (f" ({self.checkpoint})" if self.checkpoint else ""))
 
     # -- inputs ------------------------------------------------------------------------
     def on_info(self, msg: String) -> None:
@@ -105,9 +116,10 @@ class PhysicsPolicyNode(Node):
                                      lambda m, n=obj.name: self.on_object(n, m), qos.PIPELINE)
             self.sim_object_pubs[obj.name] = self.create_publisher(
                 PoseStamped, f"/ego/sim/objects/{obj.name}/pose", qos.PIPELINE)
-        self.tracker = None  # rebuild the scene with them at the next frame
 
     def on_object(self, name: str, msg: PoseStamped) -> None:
+        if name in self.estimates:
+            return  # objects enter the simulation where they are first seen
         try:
             self.estimates[name] = convert.pose_to_arrays(msg.pose)
         except convert.ConversionError as exc:
@@ -116,12 +128,14 @@ class PhysicsPolicyNode(Node):
 
     def on_joints(self, msg: JointState) -> None:
         try:
-            angles, _ = convert.joint_state_to_arrays(msg, self.layout.joint_names)
+            angles, velocities = convert.joint_state_to_arrays(msg, self.layout.joint_names)
         except convert.ConversionError as exc:
             self.get_logger().warning(f"malformed kinematic joint state: {exc}",
                                       throttle_duration_sec=2.0)
             return
-        self._pair(self.joints, convert.stamp_to_ns(msg.header.stamp), angles)
+        if velocities is None or not np.all(np.isfinite(velocities)):
+            velocities = np.zeros(self.layout.num_joints)
+        self._pair(self.joints, convert.stamp_to_ns(msg.header.stamp), (angles, velocities))
 
     def on_root(self, msg: PoseStamped) -> None:
         try:
@@ -132,67 +146,73 @@ class PhysicsPolicyNode(Node):
             return
         self._pair(self.roots, convert.stamp_to_ns(msg.header.stamp), pose)
 
+    def on_context(self, msg: Image) -> None:
+        try:
+            phi = convert.float_image_to_array(msg).ravel()
+        except convert.ConversionError as exc:
+            self.get_logger().warning(f"malformed visual context: {exc}",
+                                      throttle_duration_sec=2.0)
+            return
+        want = self.runner.obs_layout.phi_dim
+        if phi.shape != (want,) or not np.all(np.isfinite(phi)):
+            self.get_logger().warning(f"visual context of {phi.size} values (or not finite): "
+                                      f"expected {want} finite values", throttle_duration_sec=2.0)
+            return
+        self._pair(self.contexts, convert.stamp_to_ns(msg.header.stamp), phi)
+
     def _pair(self, store: dict, stamp: int, value) -> None:
         store[stamp] = value
-        for s in sorted(set(self.joints) & set(self.roots)):
-            angles, (pos, quat) = self.joints.pop(s), self.roots.pop(s)
-            self.step(s, self.layout.compose_qpos(pos, quat, angles))
-        for d in (self.joints, self.roots):
+        ready = set(self.joints) & set(self.roots)
+        if self.needs_phi:
+            ready &= set(self.contexts)
+        for s in sorted(ready):
+            (angles, velocities), (pos, quat) = self.joints.pop(s), self.roots.pop(s)
+            phi = self.contexts.pop(s) if self.needs_phi else None
+            self.step(s, self.layout.compose_qpos(pos, quat, angles), velocities, phi)
+        for d in (self.joints, self.roots, self.contexts):
             while len(d) > PENDING:
                 d.pop(min(d))
 
     # -- simulation --------------------------------------------------------------------
-    def _build(self, q_bar: np.ndarray) -> None:
-        placed = []
+    def _placed_objects(self) -> list[SceneObject]:
+        out = []
         for obj in self.objects:
             if obj.name in self.estimates:
                 pos, quat = self.estimates[obj.name]
-                obj.position = pos.copy()
-                obj.yaw = float(2 * np.arctan2(quat[3], quat[0]))
-                placed.append(obj)
-        model, self.scene_objects = build_scene(placed) if placed else (self.humanoid, None)
-        self.tracker = PDTracker(model, self.layout)
-        self.placed = {o.name for o in placed}
-        self.tracker.reset(q_bar)
-        if self.scene_objects is not None:
-            for obj in placed:
-                if obj.name in self.scene_objects.free_qpos:
-                    self.tracker.set_free_body(self.scene_objects.free_qpos[obj.name],
-                                               obj.position, obj.quat_wxyz())
-            mujoco.mj_forward(self.tracker.model, self.tracker.data)
+                out.append(dataclasses.replace(obj, position=np.asarray(pos, float).copy(),
+                                               yaw=float(2 * np.arctan2(quat[3], quat[0]))))
+        return out
 
-    def step(self, stamp: int, q_bar: np.ndarray) -> None:
+    def step(self, stamp: int, q_bar: np.ndarray, joint_vel: np.ndarray, phi) -> None:
         t0 = time.perf_counter()
-        if self.tracker is None or (set(self.estimates) - self.placed):
-            self._build(q_bar)  # first frame, or an object seen for the first time
-        elif self.tracker.step(self.layout.joint_angles(q_bar)):
-            self.fall_resets += 1
-            self.tracker.reset(q_bar)
+        objects = self._placed_objects()
+        if not self.started:
+            self.runner.reset(q_bar, objects)
+            self.started = True
+            pos, quat = self.runner.sim.body_pos(), self.runner.sim.body_quat()
+        else:
+            out = self.runner.step(q_bar, joint_vel, phi, objects)
+            pos, quat = out.body_pos, out.body_quat
         self.step_ms.append((time.perf_counter() - t0) * 1000)
         self.frames += 1
-        self.publish(stamp)
-        self.diag.values.update({"mode": self.params.mode, "frames": self.frames,
-                                 "fall_resets": self.fall_resets,
+        self.publish(stamp, pos, quat)
+        self.diag.values.update({"frames": self.frames, "fall_resets": self.runner.fall_resets,
                                  "step_ms_p50": round(float(np.median(self.step_ms[-300:])), 3)})
 
     # -- outputs -----------------------------------------------------------------------
-    def publish(self, stamp: int) -> None:
-        L, tr = self.layout, self.tracker
-        q, v = tr.humanoid_qpos(), tr.humanoid_qvel()
+    def publish(self, stamp: int, pos: np.ndarray, quat: np.ndarray) -> None:
+        L, sim = self.layout, self.runner.sim
+        q, v = sim.qpos(), sim.qvel()
         self.joints_pub.publish(convert.joint_state(L.joint_names, L.joint_angles(q),
                                                     L.joint_velocities(v), stamp))
         self.root_pub.publish(convert.pose_stamped(L.root_pos(q), L.root_quat(q), stamp, "world"))
         header = convert.header(stamp, "world")
-        pos = tr.data.xpos[L.body_ids]
-        quat = tr.data.xquat[L.body_ids]
         self.bodies_pub.publish(PoseArray(header=header, poses=[
             convert.arrays_to_pose(p, r) for p, r in zip(pos, quat)]))
         self.skeleton_pub.publish(self.skeleton(header, pos))
-        if self.scene_objects is not None:
-            for name, body in zip(self.scene_objects.names, self.scene_objects.body_ids):
-                if name in self.sim_object_pubs:
-                    self.sim_object_pubs[name].publish(convert.pose_stamped(
-                        tr.data.xpos[body], tr.data.xquat[body], stamp, "world"))
+        for name, (p, r) in sim.object_poses().items():
+            if name in self.sim_object_pubs:
+                self.sim_object_pubs[name].publish(convert.pose_stamped(p, r, stamp, "world"))
 
     def skeleton(self, header, pos: np.ndarray) -> MarkerArray:
         joints = Marker(header=header, ns="ego_pose", id=0, type=Marker.SPHERE_LIST,

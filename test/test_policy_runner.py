@@ -1,0 +1,116 @@
+"""The inference API (PolicyRunner) and `ego_pose evaluate-policy`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ego_pose_ros.dynamics import policy as pol
+from ego_pose_ros.dynamics.evaluate import objects_at, run_take
+from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
+from ego_pose_ros.dynamics.reference import TakeReference
+from ego_pose_ros.dynamics.sim import SceneSim
+from ego_pose_ros.scene.objects import SceneObject
+
+
+@pytest.fixture(scope="module")
+def refs(sample_refs):
+    return [TakeReference.load(p) for p in sample_refs]
+
+
+@pytest.fixture(scope="module")
+def tiny_policy(sample_refs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("policy") / "tiny.pt"
+    cfg = PPOConfig(workers=1, samples_per_iter=256, iterations=2, epochs=1, minibatch=128,
+                    value_warmup_iters=1, horizon=10, hidden=(32, 32))
+    train_policy(sample_refs, out, cfg, log=lambda *_: None)
+    return out
+
+
+def test_zero_residual_runner_is_pd_tracking(refs, layout):
+    ref = refs[1]
+    runner = pol.PolicyRunner(None, layout)
+    objects = [SceneObject.from_description(d) for d in ref.objects]
+    runner.reset(ref.kin_qpos[0], objects)
+    sim = SceneSim(objects, layout)
+    sim.reset(ref.kin_qpos[0])
+    for t in range(1, 15):
+        out = runner.step(ref.kin_qpos[t], ref.kin_joint_vel[t], ref.phi[t], objects)
+        fell = sim.step(np.clip(layout.joint_angles(ref.kin_qpos[t]), layout.joint_range[:, 0],
+                                layout.joint_range[:, 1]))
+        assert out.reset == fell
+        if fell:
+            break
+        np.testing.assert_allclose(out.qpos, sim.qpos(), atol=1e-9)
+        assert out.body_pos.shape == (len(layout.body_ids), 3)
+        assert set(out.object_poses) == {o.name for o in objects}
+
+
+def test_a_fall_resets_to_the_kinematic_pose_and_is_counted(refs, layout, tiny_policy):
+    ref = refs[1]
+    runner = pol.PolicyRunner.from_checkpoint(tiny_policy, layout)
+    lying = ref.kin_qpos[0].copy()
+    lying[2], lying[3:7] = 0.15, [np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]
+    runner.reset(lying, [])
+    out = runner.step(ref.kin_qpos[1], ref.kin_joint_vel[1], ref.phi[1], [])
+    assert out.reset and runner.fall_resets == 1
+    np.testing.assert_allclose(out.qpos, ref.kin_qpos[1])
+
+
+def test_an_object_seen_later_joins_the_scene_and_the_humanoid_keeps_its_state(refs, layout):
+    ref = refs[1]  # push: the box
+    box = [SceneObject.from_description(d) for d in ref.objects]
+    runner = pol.PolicyRunner(None, layout)
+    runner.reset(ref.kin_qpos[0], [])
+    runner.step(ref.kin_qpos[1], ref.kin_joint_vel[1], ref.phi[1], [])
+    before = runner.sim.qpos()
+    seen = [dataclasses.replace(box[0], position=box[0].position.copy())]
+    out = runner.step(ref.kin_qpos[2], ref.kin_joint_vel[2], ref.phi[2], seen)
+    assert runner.sim.names == (box[0].name,)
+    assert np.abs(out.qpos - before).max() < 0.2  # one control step on from where it was
+    np.testing.assert_allclose(out.object_poses[box[0].name][0][:2], seen[0].position[:2],
+                               atol=1e-3)  # at rest where it was placed
+
+
+def test_objects_enter_where_first_estimated(refs):
+    described = [SceneObject.from_description(d) for d in refs[0].objects]
+    name = described[0].name
+    track = np.full((10, 4), np.nan)
+    track[4:] = [1.0, 2.0, 0.0, 0.5]
+    track[7:] = [9.0, 9.0, 0.0, 0.0]  # later estimates do not move it
+    assert objects_at(described, {name: track}, 3) == []
+    (obj,) = objects_at(described, {name: track}, 8)
+    assert obj.position.tolist() == [1.0, 2.0, 0.0] and obj.yaw == 0.5
+
+
+def test_run_take_with_the_policy(refs, layout, tiny_policy):
+    runner = pol.PolicyRunner.from_checkpoint(tiny_policy, layout)
+    qpos, resets = run_take(runner, refs[2], {})
+    assert qpos.shape == refs[2].gt_qpos.shape and np.isfinite(qpos).all()
+    assert resets == runner.fall_resets >= 0
+
+
+def test_evaluate_policy_cli_json(sample_data, tiny_policy):
+    exe = Path(sys.executable).parent / "ego_pose"
+    run = subprocess.run([str(exe), "evaluate-policy", "--data", str(sample_data), "--policy",
+                          str(tiny_policy), "--split", "all", "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert set(out) == {"policy", "zero_residual"}
+    for method in out.values():
+        assert set(method) == {"sit", "push", "avoid", "overall"}
+        for row in method.values():
+            assert set(row) == {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe",
+                                "fall_resets"}
+            assert all(np.isfinite(v) for v in row.values())
+    bad = subprocess.run([str(exe), "evaluate-policy", "--data", str(sample_data), "--policy",
+                          str(sample_data / "manifest.json")], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "not a readable torch checkpoint" in bad.stderr
