@@ -203,6 +203,20 @@ def _evaluate_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from ego_pose_ros.evaluation.bench import bench, format_report
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+
+    try:
+        result = bench(args.policy, with_graph=not args.no_graph,
+                       with_training=not args.no_training)
+    except CheckpointError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=1) if args.json else format_report(result))
+    return 0
+
+
 def _evaluate_kinematic(args: argparse.Namespace) -> int:
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
     from ego_pose_ros.kinematic.evaluate import evaluate_kinematic, format_table, summary_json
@@ -347,6 +361,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", help="physics policy checkpoint (default: the shipped one)")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
     p.set_defaults(func=_run)
+
+    p = verbs.add_parser(
+        "bench", help="measure physics, each stage, the whole graph and training speed",
+        description="Physics steps/s beside gymnasium's Humanoid-v5, each stage per frame "
+                    "(median, p95), the graph's real-time factor and latency, and training "
+                    "samples/s, measured on this machine in one run (docs/PERFORMANCE.md).")
+    p.add_argument("--policy", help="policy checkpoint (default: the shipped one)")
+    p.add_argument("--no-graph", action="store_true", help="skip the two `ego_pose run`s")
+    p.add_argument("--no-training", action="store_true", help="skip the training speeds")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_bench)
 
     p = verbs.add_parser(
         "build-humanoid", help="regenerate the humanoid MJCF from the CMU skeleton",

@@ -126,3 +126,24 @@ def test_a_fall_terminates(refs, layout):
     env.sim.reset(q)
     _, _, term, _, info = env.step(np.zeros(layout.num_joints))
     assert term and info["fell"]
+
+
+def test_kinematic_initial_state_sits_at_the_true_root(refs, layout):
+    env = EgoPoseEnv(refs, layout, "ours", EnvConfig(kinematic_init_fraction=1.0))
+    _, info = env.reset(seed=0, options={"take": 1, "frame": 30})
+    assert info["init"] == "kinematic"
+    q, ref = env.sim.qpos(), refs[1]
+    np.testing.assert_allclose(q[:2], ref.gt_qpos[30, :2], atol=1e-9)
+    assert q[2] == pytest.approx(ref.kin_qpos[30, 2])
+    np.testing.assert_allclose(layout.joint_angles(q), layout.joint_angles(ref.kin_qpos[30]))
+    from ego_pose_ros.dataset.walks import heading
+
+    assert heading(layout.root_quat(q)) == pytest.approx(heading(layout.root_quat(
+        ref.gt_qpos[30])), abs=1e-6)
+    v = env.sim.qvel()
+    np.testing.assert_allclose(layout.joint_velocities(v), ref.kin_joint_vel[30])
+    assert np.linalg.norm(layout.root_linvel(v)) > 0.05  # moving as the kinematic root does
+    _, info = EgoPoseEnv(refs, layout, "ours").reset(seed=0)
+    assert info["init"] == "ground_truth"
+    with pytest.raises(ValueError, match="init must be"):
+        env.reset(options={"init": "random"})

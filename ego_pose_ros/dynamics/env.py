@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from ego_pose_ros.dynamics import reward as rw
@@ -38,6 +39,10 @@ class EnvConfig:
     physics_hz: float = 150.0
     substeps: int = 5
     start_frames: tuple = ()  # draw the start among these frames only (empty: any frame)
+    # share of episodes that start from the kinematic pose of the frame (moving with the
+    # kinematic velocities, placed at the true root position and heading) instead of the
+    # ground truth: the state the test-time fail-safe resets to
+    kinematic_init_fraction: float = 0.0
     weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
 
     def to_dict(self) -> dict:
@@ -50,6 +55,41 @@ class EnvConfig:
         if "weights" in d:
             d["weights"] = rw.RewardWeights(**d["weights"])
         return cls(**d)
+
+
+def kinematic_state(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.ndarray | None,
+                    kin_joint_vel: np.ndarray | None, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos, qvel) of a kinematic pose moving with its velocities: root velocities by finite
+    difference from the previous frame (none: zero), hinge velocities as given."""
+    q, v = np.array(kin_qpos, float), np.zeros(layout.nv)
+    if kin_prev is not None:
+        v[layout.root_qvel:layout.root_qvel + 3] = (layout.root_pos(q)
+                                                    - layout.root_pos(kin_prev)) * fps
+        w = np.zeros(3)
+        mujoco.mju_subQuat(w, layout.root_quat(q), layout.root_quat(kin_prev))
+        v[layout.root_qvel + 3:layout.root_qvel + 6] = w * fps
+    if kin_joint_vel is not None:
+        v[layout.joint_qvel] = kin_joint_vel
+    return q, v
+
+
+def anchored(layout: JointLayout, q: np.ndarray, v: np.ndarray, root_pos: np.ndarray,
+             yaw_to: float) -> tuple[np.ndarray, np.ndarray]:
+    """The same state moved to another root position (x, y) and turned to the heading
+    ``yaw_to`` about the vertical (velocities turned with it)."""
+    q, v = q.copy(), v.copy()
+    quat = layout.root_quat(q)
+    d = yaw_to - float(np.arctan2(2 * (quat[1] * quat[2] + quat[0] * quat[3]),
+                                  1 - 2 * (quat[2] ** 2 + quat[3] ** 2)))
+    turn = np.array([np.cos(d / 2), 0.0, 0.0, np.sin(d / 2)])
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, turn, quat)
+    q[layout.root_qpos + 3:layout.root_qpos + 7] = out
+    q[layout.root_qpos:layout.root_qpos + 2] = root_pos[:2]
+    c, s = np.cos(d), np.sin(d)
+    lin = v[layout.root_qvel:layout.root_qvel + 2].copy()
+    v[layout.root_qvel:layout.root_qvel + 2] = [c * lin[0] - s * lin[1], s * lin[0] + c * lin[1]]
+    return q, v
 
 
 def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
@@ -111,8 +151,25 @@ class EgoPoseEnv(gym.Env):
         self.sim = self._sim(i)
         poses = {n: (p[start], self.ref.object_quat[n][start])
                  for n, p in self.ref.object_position.items()}
-        self.sim.reset(self.ref.gt_qpos[start], self.ref.gt_qvel[start], poses)
-        return self._observation(), {"take": self.ref.take_id, "frame": start}
+        init = options.get("init")
+        if init is None:
+            kin = self.np_random.random() < self.config.kinematic_init_fraction
+            init = "kinematic" if kin else "ground_truth"
+        if init == "kinematic":
+            ref = self.ref
+            q, v = kinematic_state(self.layout, ref.kin_qpos[start],
+                                   ref.kin_qpos[start - 1] if start else None,
+                                   ref.kin_joint_vel[start], FPS)
+            g = ref.gt_qpos[start]
+            gq = self.layout.root_quat(g)
+            q, v = anchored(self.layout, q, v, self.layout.root_pos(g), float(np.arctan2(
+                2 * (gq[1] * gq[2] + gq[0] * gq[3]), 1 - 2 * (gq[2] ** 2 + gq[3] ** 2))))
+        elif init == "ground_truth":
+            q, v = self.ref.gt_qpos[start], self.ref.gt_qvel[start]
+        else:
+            raise ValueError(f"init must be 'ground_truth' or 'kinematic', found {init!r}")
+        self.sim.reset(q, v, poses)
+        return self._observation(), {"take": self.ref.take_id, "frame": start, "init": init}
 
     def _observation(self) -> np.ndarray:
         ref, t, sim = self.ref, self.t, self.sim

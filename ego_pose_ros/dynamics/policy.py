@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ego_pose_ros.dynamics.env import EnvConfig, target_angles
+from ego_pose_ros.dynamics.env import EnvConfig, kinematic_state, target_angles
 from ego_pose_ros.dynamics.observation import ObservationLayout, observation
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -210,6 +210,14 @@ class PolicyRunner:
                           kin_qpos, self._kin_prev, kin_joint_vel)
         return self.mean(self.norm(obs.astype(float)))
 
+    def reset_state(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray | None,
+                    kin_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The state the fail-safe resets to: the kinematic pose, moving with the kinematic
+        velocities (root by finite difference from the previous frame), as training starts
+        episodes from a pose with its velocity. Zero velocity without a previous frame."""
+        return kinematic_state(self.layout, kin_qpos, kin_prev, kin_joint_vel,
+                               1.0 / self.sim.dt)
+
     def step(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray, phi: np.ndarray,
              objects: list[SceneObject] | None = None) -> SimStep:
         if self.sim is None:
@@ -222,7 +230,8 @@ class PolicyRunner:
         fell = self.sim.step(target_angles(variant, self.layout, a, kin_qpos))
         if fell:
             self.fall_resets += 1
-            self.sim.reset(kin_qpos, None, self.sim.object_poses())
+            q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev)
+            self.sim.reset(q, v, self.sim.object_poses())
         self._kin_prev = kin_qpos.copy()
         return SimStep(self.sim.qpos(), self.sim.qvel(), self.sim.body_pos().copy(),
                        self.sim.body_quat().copy(), self.sim.object_poses(), fell)

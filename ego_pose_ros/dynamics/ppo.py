@@ -75,6 +75,9 @@ class PPOConfig:
     """Episode ends when the root strays farther than this from the truth."""
     start_frames: tuple = ()
     """Start episodes at these frames only (empty: reference state initialisation anywhere)."""
+    kinematic_init_fraction: float = 0.0
+    """Share of episodes started from the kinematic pose (the test-time reset) instead of the
+    ground truth (EnvConfig)."""
     checkpoint_every: int = 10
     threads: int = 2
     """torch CPU threads of the main process."""
@@ -85,7 +88,8 @@ class PPOConfig:
 
     def env_config(self) -> EnvConfig:
         return EnvConfig(horizon=self.horizon, max_root_error_m=self.max_root_error_m,
-                         start_frames=tuple(self.start_frames))
+                         start_frames=tuple(self.start_frames),
+                         kinematic_init_fraction=self.kinematic_init_fraction)
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,

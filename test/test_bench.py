@@ -1,0 +1,23 @@
+"""`ego_pose bench`: the physics and per-stage parts (the graph and training parts are what
+`ego_pose run` and train-policy already test)."""
+
+from __future__ import annotations
+
+from ego_pose_ros.evaluation import bench as B
+
+
+def test_physics_and_stages_report(tmp_path):
+    physics = B.physics(steps=300)
+    assert physics["sim_steps_per_s"] > 0 and physics["gym_humanoid_steps_per_s"] > 0
+    assert physics["gym_humanoid_nv"] == 23 and physics["sim_nv"] >= 60
+    assert physics["per_dof_ratio"] == round(physics["dof_steps_per_s"]
+                                             / physics["gym_dof_steps_per_s"], 3)
+    stages = B.stages()
+    for key in ("optical_flow", "regressor_step", "object_detection", "policy_step",
+                "message_conversion"):
+        assert 0 < stages[key]["median_ms"] <= stages[key]["p95_ms"], key
+    report = {"machine": B.machine(), "date": "today", "physics": physics, "stages": stages,
+              "realtime_factor": None, "latency_p95_ms": None,
+              "policy_step_ms": stages["policy_step"]["median_ms"], "ppo_samples_per_s": None}
+    text = B.format_report(report)
+    assert "per degree of freedom" in text and "policy_step_ms" in text and "NOT met" in text
