@@ -102,6 +102,7 @@ def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
 
 class EgoPoseEnv(gym.Env):
     metadata = {"render_modes": []}
+    reward_term_names = rw.TERMS
 
     def __init__(self, references: list[TakeReference], layout: JointLayout,
                  variant: str = "ours", config: EnvConfig | None = None):

@@ -17,6 +17,7 @@ to ``<out>.curves.png``, and the per-iteration log to ``<out>.train.json``.
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing as mp
 import os
@@ -124,15 +125,24 @@ class RunningStats:
 
 
 # -- rollout workers -------------------------------------------------------------------------
-def _worker(conn, ref_paths: list[str], variant: str, env_cfg: dict, seed: int) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    torch.set_num_threads(1)
+def imitation_env(ref_paths: list[str], variant: str, env_cfg: dict) -> EgoPoseEnv:
+    """The training environment over the given take references (built in each worker)."""
     from ego_pose_ros.humanoid.layout import JointLayout
     from ego_pose_ros.humanoid.model import load_model
 
     layout = JointLayout.from_model(load_model())
-    env = EgoPoseEnv([TakeReference.load(Path(p)) for p in ref_paths], layout, variant,
-                     EnvConfig.from_dict(env_cfg))
+    return EgoPoseEnv([TakeReference.load(Path(p)) for p in ref_paths], layout, variant,
+                      EnvConfig.from_dict(env_cfg))
+
+
+def _worker(conn, make_env, seed: int) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    torch.set_num_threads(1)
+    env = make_env()
+    names = env.reward_term_names
+    # an environment whose reward depends on the policy's mean (fine-tuning's action term)
+    # is told the mean before each step
+    observe = getattr(env, "observe_policy_mean", None)
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     ep_ret, ep_len = 0.0, 0
@@ -145,14 +155,17 @@ def _worker(conn, ref_paths: list[str], variant: str, env_cfg: dict, seed: int) 
         D, A = len(obs), env.action_space.shape[0]
         buf = {"obs": np.empty((n, D), np.float32), "next_obs": np.empty((n, D), np.float32),
                "act": np.empty((n, A), np.float32), "rew": np.empty(n),
-               "term": np.zeros(n), "end": np.zeros(n), "terms": np.empty((n, len(TERMS)))}
+               "term": np.zeros(n), "end": np.zeros(n), "terms": np.empty((n, len(names)))}
         episodes = []
         t0 = time.perf_counter()
         for k in range(n):
-            a = mlp(norm(obs.astype(float))) + np.exp(log_std) * rng.standard_normal(A)
+            mu = mlp(norm(obs.astype(float)))
+            if observe is not None:
+                observe(mu)
+            a = mu + np.exp(log_std) * rng.standard_normal(A)
             nobs, r, term, trunc, info = env.step(a)
             buf["obs"][k], buf["next_obs"][k], buf["act"][k], buf["rew"][k] = obs, nobs, a, r
-            buf["terms"][k] = [info["reward_terms"][t] for t in TERMS]
+            buf["terms"][k] = [info["reward_terms"][t] for t in names]
             ep_ret += r
             ep_len += 1
             if term or trunc:
@@ -164,19 +177,21 @@ def _worker(conn, ref_paths: list[str], variant: str, env_cfg: dict, seed: int) 
                 obs = nobs
         buf["end"][-1] = 1.0
         buf["episodes"] = episodes
+        buf["term_names"] = names
         buf["seconds"] = time.perf_counter() - t0
         conn.send(buf)
 
 
 class WorkerPool:
-    def __init__(self, ref_paths: list[Path], variant: str, env_cfg: EnvConfig, workers: int,
-                 seed: int):
+    """``make_env``: a picklable callable (a module-level function or a partial of one) that
+    builds a worker's environment."""
+
+    def __init__(self, make_env, workers: int, seed: int):
         ctx = mp.get_context("spawn")
         self.conns, self.procs = [], []
         for w in range(workers):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, [str(r) for r in ref_paths], variant,
-                                                  env_cfg.to_dict(), seed * 1000 + w),
+            p = ctx.Process(target=_worker, args=(child, make_env, seed * 1000 + w),
                             daemon=True)
             p.start()
             self.conns.append(parent)
@@ -212,7 +227,7 @@ def _plain(d: dict) -> dict:
 
 
 def make_payload(cfg: PPOConfig, obs_layout, joint_names, policy_net, value_net, stats,
-                 extra: dict) -> dict:
+                 env_config: dict, extra: dict) -> dict:
     return {"format": pol.FORMAT, "version": pol.VERSION, "variant": cfg.variant,
             "obs_layout": obs_layout.describe(), "joint_names": list(joint_names),
             "hidden": list(cfg.hidden), "log_std": float(cfg.log_std),
@@ -221,22 +236,30 @@ def make_payload(cfg: PPOConfig, obs_layout, joint_names, policy_net, value_net,
             "obs_mean": torch.tensor(stats.mean, dtype=torch.float64),
             "obs_var": torch.tensor(stats.var, dtype=torch.float64),
             "obs_count": float(stats.count), "obs_clip": float(cfg.obs_clip),
-            "env_config": _plain(cfg.env_config().to_dict()),
+            "env_config": env_config,
             "config": _plain(asdict(cfg)),
             **extra}
 
 
 def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
                  log=print, meta: dict | None = None) -> dict:
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
+    """Imitation training (stage 2) over the take references ``ref_paths``."""
+    make_env = functools.partial(imitation_env, [str(r) for r in ref_paths], cfg.variant,
+                                 cfg.env_config().to_dict())
+    return train_ppo(make_env, out, cfg, _plain(cfg.env_config().to_dict()), resume, log, meta)
 
+
+def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
+              resume: bool = False, log=print, meta: dict | None = None,
+              start_from: dict | None = None) -> dict:
+    """PPO on the environments ``make_env`` builds. ``env_config``: the physics settings the
+    checkpoint's users simulate with. ``start_from``: a policy payload whose networks and
+    observation statistics the run starts from (fine-tuning)."""
     out = Path(out)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    layout = JointLayout.from_model(load_model())
-    probe = EgoPoseEnv([TakeReference.load(ref_paths[0])], layout, cfg.variant,
-                       cfg.env_config())
+    probe = make_env()
+    layout = probe.layout
     obs_layout, D, A = probe.obs_layout, probe.obs_layout.dim, layout.num_joints
     policy_net = pol.PolicyNet(D, A, tuple(cfg.hidden))
     value_net = pol.ValueNet(D, tuple(cfg.hidden))
@@ -245,6 +268,16 @@ def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume:
     stats = RunningStats(D)
     history: list[dict] = []
     start_iter, elapsed_before = 0, 0.0
+    if start_from is not None and not (resume and out.is_file()):
+        if start_from["obs_layout"] != obs_layout.describe():
+            raise ValueError("the starting policy's observation layout differs from the "
+                             "environment's")
+        policy_net.mean.load_state_dict({k.split(".", 1)[1]: v
+                                         for k, v in start_from["policy"].items()})
+        value_net.load_state_dict(start_from["value"])
+        stats.mean = start_from["obs_mean"].numpy().copy()
+        stats.var = start_from["obs_var"].numpy().copy()
+        stats.count = float(start_from["obs_count"])
     if resume and out.is_file():
         payload = pol.load(out, layout.joint_names)
         if payload["variant"] != cfg.variant:
@@ -261,8 +294,8 @@ def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume:
         start_iter, elapsed_before = payload["iteration"], payload["wall_seconds"]
         log(f"resuming {out} at iteration {start_iter} ({elapsed_before / 60:.1f} min spent)")
         torch.manual_seed(cfg.seed + start_iter)
-    pool = WorkerPool(ref_paths, cfg.variant, cfg.env_config(), cfg.workers,
-                      cfg.seed + 7919 * start_iter)
+    pool = WorkerPool(make_env, cfg.workers, cfg.seed + 7919 * start_iter)
+    names = probe.reward_term_names
     t_start = time.perf_counter()
     it = start_iter
 
@@ -276,7 +309,7 @@ def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume:
                  "machine": f"{platform.processor() or platform.machine()}, "
                             f"{os.cpu_count()} cores", **(meta or {})}
         pol.save(out, make_payload(cfg, obs_layout, layout.joint_names, policy_net,
-                                   value_net, stats, extra))
+                                   value_net, stats, env_config, extra))
 
     try:
         while it < cfg.iterations and elapsed() < cfg.max_minutes * 60:
@@ -341,7 +374,7 @@ def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume:
                 "episode_return": float(np.mean([e[0] for e in episodes])) if episodes else None,
                 "episode_length": float(np.mean([e[1] for e in episodes])) if episodes else None,
                 "episodes": len(episodes), "falls": int(sum(e[2] for e in episodes)),
-                **{t: float(x) for t, x in zip(TERMS, terms)},
+                **{t: float(x) for t, x in zip(names, terms)},
                 "value_loss": v_loss_sum / steps, "policy_loss": pi_loss_sum / steps,
                 "clip_fraction": clip_frac / steps, "collect_s": t_collect,
                 "iteration_s": seconds, "samples_per_s": N / t_collect,
@@ -353,17 +386,17 @@ def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume:
                 f"  {row['wall_minutes']:.1f} min")
             if it % cfg.checkpoint_every == 0:
                 checkpoint()
-                write_curves(history, out)
+                write_curves(history, out, names)
     finally:
         pool.close()
     checkpoint()
-    write_curves(history, out)
+    write_curves(history, out, names)
     Path(str(out.with_suffix("")) + ".train.json").write_text(json.dumps(
         {"config": asdict(cfg), "history": history, "wall_seconds": elapsed()}, indent=1))
     return {"iterations": it, "wall_seconds": elapsed(), "history": history}
 
 
-def write_curves(history: list[dict], out: Path) -> None:
+def write_curves(history: list[dict], out: Path, names: tuple[str, ...] = TERMS) -> None:
     if not history:
         return
     import matplotlib
@@ -377,7 +410,7 @@ def write_curves(history: list[dict], out: Path) -> None:
     ax[0].set(xlabel="samples (M)", ylabel="mean reward per step", title="reward")
     ax[1].plot(samples, [h["episode_length"] or 0 for h in history])
     ax[1].set(xlabel="samples (M)", ylabel="control steps", title="episode length")
-    for t in TERMS:
+    for t in names:
         ax[2].plot(samples, [h[t] for h in history], label=t)
     ax[2].set(xlabel="samples (M)", title="reward terms")
     ax[2].legend()

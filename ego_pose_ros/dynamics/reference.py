@@ -83,7 +83,8 @@ def local_body_quats(model: mujoco.MjModel, layout: JointLayout, xquat: np.ndarr
     pw, pv = p[..., :1], -p[..., 1:]  # conjugate of the parent
     bw, bv = b[..., :1], b[..., 1:]
     w = pw * bw - np.sum(pv * bv, axis=-1, keepdims=True)
-    v = pw * bv + bw * pv + np.cross(pv, bv)
+    cross = pv[..., [1, 2, 0]] * bv[..., [2, 0, 1]] - pv[..., [2, 0, 1]] * bv[..., [1, 2, 0]]
+    v = pw * bv + bw * pv + cross
     return np.concatenate([v, w], axis=-1)
 
 
