@@ -217,6 +217,26 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _finetune(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dynamics.finetune import FinetuneConfig, finetune
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        config = FinetuneConfig.from_yaml(args.config) if args.config else FinetuneConfig()
+        if args.terms:
+            config = dataclasses.replace(config, terms=tuple(args.terms.split(",")))
+        if args.no_lambda:
+            config = dataclasses.replace(config, adaptive_lambda=False)
+        summary = finetune(args.bag, args.policy, args.out, config, args.kinematic,
+                           log=(lambda *_: None) if args.quiet else print)
+    except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary))
+    return 0
+
+
 def _evaluate_kinematic(args: argparse.Namespace) -> int:
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
     from ego_pose_ros.kinematic.evaluate import evaluate_kinematic, format_table, summary_json
@@ -236,9 +256,17 @@ def _run(args: argparse.Namespace) -> int:
     from ego_pose_ros.ros.recording import RecordingError
 
     try:
+        policy = args.policy
+        if args.finetune:
+            from ego_pose_ros.dynamics.finetune import finetune
+            from ego_pose_ros.evaluation.run import default_bag
+
+            policy = str(Path(args.out) / "finetuned.pt")
+            print(json.dumps(finetune(args.bag or default_bag(), args.policy, policy,
+                                      log=lambda *_: None)))
         result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
-                     policy=args.policy)
-    except (RecordingError, RunError) as exc:
+                     policy=policy)
+    except (RecordingError, RunError, ValueError) as exc:  # ValueError: CheckpointError
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -339,6 +367,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_evaluate_policy)
 
     p = verbs.add_parser(
+        "finetune", help="fine-tune the policy on one recording against its VIO trajectory",
+        description="Test-time fine-tuning (no ground truth): PPO from the pretrained policy "
+                    "with the VIO head rewards, the kinematic and action regularisers and the "
+                    "adaptive lambda_t, within a few minutes (config/finetune.yaml).")
+    p.add_argument("--bag", required=True, help="the recording")
+    p.add_argument("--policy", help="pretrained policy (default: the shipped one)")
+    p.add_argument("--out", required=True, help="fine-tuned checkpoint to write (.pt)")
+    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
+    p.add_argument("--config", help="YAML of FinetuneConfig fields")
+    p.add_argument("--terms", help="comma-separated subset of r_hp,r_hq,r_hv,r_p_kin,r_a")
+    p.add_argument("--no-lambda", action="store_true",
+                   help="weight r_p_kin and r_a without lambda_t")
+    p.add_argument("--quiet", action="store_true", help="no per-iteration log")
+    p.set_defaults(func=_finetune)
+
+    p = verbs.add_parser(
         "evaluate-kinematic", help="kinematic regressor metrics beside a mean-pose reference",
         description="E_root, E_joint, E_vel, A_accel, E_mpjpe per action of PoseReg on a "
                     "split, beside the mean training pose carried along the VIO trajectory.")
@@ -359,6 +403,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=1.0,
                    help="playback rate (default 1.0); 0: as fast as the graph keeps up")
     p.add_argument("--policy", help="physics policy checkpoint (default: the shipped one)")
+    p.add_argument("--finetune", action="store_true",
+                   help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
+                        "run with it")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
     p.set_defaults(func=_run)
 

@@ -58,6 +58,19 @@ def load_manifest(data_dir: str | Path) -> dict:
         raise rec.RecordingError(f"{path}: not valid JSON: {exc}") from exc
 
 
+def vio_at_images(r: rec.Recording) -> np.ndarray:
+    """Index of the VIO message at each image's stamp (a RecordingError if one lacks it)."""
+    if not len(r.vio_stamps_ns):
+        raise rec.RecordingError(f"{r.path}: the recording holds no VIO odometry")
+    vio_idx = np.searchsorted(r.vio_stamps_ns, r.image_stamps_ns)
+    vio_ok = (vio_idx < len(r.vio_stamps_ns)) & (
+        r.vio_stamps_ns[np.minimum(vio_idx, len(r.vio_stamps_ns) - 1)] == r.image_stamps_ns)
+    if not vio_ok.all():
+        raise rec.RecordingError(f"{r.path}: {int((~vio_ok).sum())} images have no VIO "
+                                 "message at their stamp")
+    return vio_idx
+
+
 def read_take(path: str | Path, layout: JointLayout, images: bool = True) -> TakeData:
     r = rec.read_recording(path, images=images)
     T = len(r.image_stamps_ns)
@@ -72,12 +85,7 @@ def read_take(path: str | Path, layout: JointLayout, images: bool = True) -> Tak
         raise rec.RecordingError(f"{path}: /gt/joint_states lacks joints {missing[:5]}...")
     qpos = layout.compose_qpos(r.gt_root_position, r.gt_root_quat_wxyz,
                                r.gt_joint_position[:, order])
-    vio_idx = np.searchsorted(r.vio_stamps_ns, r.image_stamps_ns)
-    vio_ok = (vio_idx < len(r.vio_stamps_ns)) & (
-        r.vio_stamps_ns[np.minimum(vio_idx, len(r.vio_stamps_ns) - 1)] == r.image_stamps_ns)
-    if not vio_ok.all():
-        raise rec.RecordingError(f"{path}: {int((~vio_ok).sum())} images have no VIO message "
-                                 "at their stamp")
+    vio_idx = vio_at_images(r)
     synthetic = np.zeros(T, bool)
     for first, last in r.info.get("synthetic_ranges", []):
         synthetic[first:last + 1] = True

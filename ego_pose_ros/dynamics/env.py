@@ -73,14 +73,19 @@ def kinematic_state(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.ndar
     return q, v
 
 
+def root_yaw(layout: JointLayout, q: np.ndarray) -> float:
+    """Heading of the root's x axis."""
+    w, x, y, z = layout.root_quat(q)
+    return float(np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)))
+
+
 def anchored(layout: JointLayout, q: np.ndarray, v: np.ndarray, root_pos: np.ndarray,
              yaw_to: float) -> tuple[np.ndarray, np.ndarray]:
     """The same state moved to another root position (x, y) and turned to the heading
     ``yaw_to`` about the vertical (velocities turned with it)."""
     q, v = q.copy(), v.copy()
     quat = layout.root_quat(q)
-    d = yaw_to - float(np.arctan2(2 * (quat[1] * quat[2] + quat[0] * quat[3]),
-                                  1 - 2 * (quat[2] ** 2 + quat[3] ** 2)))
+    d = yaw_to - root_yaw(layout, q)
     turn = np.array([np.cos(d / 2), 0.0, 0.0, np.sin(d / 2)])
     out = np.zeros(4)
     mujoco.mju_mulQuat(out, turn, quat)
@@ -162,9 +167,8 @@ class EgoPoseEnv(gym.Env):
                                    ref.kin_qpos[start - 1] if start else None,
                                    ref.kin_joint_vel[start], FPS)
             g = ref.gt_qpos[start]
-            gq = self.layout.root_quat(g)
-            q, v = anchored(self.layout, q, v, self.layout.root_pos(g), float(np.arctan2(
-                2 * (gq[1] * gq[2] + gq[0] * gq[3]), 1 - 2 * (gq[2] ** 2 + gq[3] ** 2))))
+            q, v = anchored(self.layout, q, v, self.layout.root_pos(g),
+                            root_yaw(self.layout, g))
         elif init == "ground_truth":
             q, v = self.ref.gt_qpos[start], self.ref.gt_qvel[start]
         else:

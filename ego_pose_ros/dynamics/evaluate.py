@@ -27,27 +27,35 @@ from ego_pose_ros.scene.objects import SceneObject
 TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "fall_resets")
 
 
+def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,
+                  cam_quat: np.ndarray) -> dict[str, np.ndarray]:
+    """Per object: (T, 4) estimated position and yaw at every frame (NaN until first seen),
+    as object_pose_node computes them from the images and the VIO camera poses."""
+    models = [MarkerModel.from_description(d) for d in described]
+    estimator, tracker = MarkerPoseEstimator(models), ObjectTracker(models)
+    T = len(cam_position)
+    out = {d["name"]: np.full((T, 4), np.nan) for d in described}
+    current: dict[str, np.ndarray] = {}
+    for t, image in enumerate(images):
+        for name, (p, q) in estimator.object_poses(image, K, cam_position[t],
+                                                   cam_quat[t]).items():
+            pos, quat = tracker.update(name, p, q)
+            current[name] = np.r_[pos, 2 * np.arctan2(quat[3], quat[0])]
+        for name, v in current.items():
+            out[name][t] = v
+    return out
+
+
 def object_estimates(path: Path, layout: JointLayout, cache_dir: Path) -> dict[str, np.ndarray]:
-    """Per object: (T, 4) estimated position and yaw at every frame (NaN until first seen), as
-    object_pose_node computes them; kept in ``cache_dir``."""
+    """:func:`marker_tracks` of a take, kept in ``cache_dir``."""
     target = cache_dir / f"{path.name}.objects.npz"
     if target.is_file():
         with np.load(target) as z:
             return {k: z[k] for k in z.files}
     take = read_take(path, layout, images=False)
-    described = take.info.get("objects", [])
-    models = [MarkerModel.from_description(d) for d in described]
-    estimator, tracker = MarkerPoseEstimator(models), ObjectTracker(models)
     K = np.asarray(take.camera["K"], float).reshape(3, 3)
-    out = {d["name"]: np.full((take.num_frames, 4), np.nan) for d in described}
-    current: dict[str, np.ndarray] = {}
-    for t, (_, image) in enumerate(iter_images(path)):
-        for name, (p, q) in estimator.object_poses(image, K, take.vio_position[t],
-                                                   take.vio_quat_wxyz[t]).items():
-            pos, quat = tracker.update(name, p, q)
-            current[name] = np.r_[pos, 2 * np.arctan2(quat[3], quat[0])]
-        for name, v in current.items():
-            out[name][t] = v
+    out = marker_tracks(take.info.get("objects", []), (im for _, im in iter_images(path)), K,
+                        take.vio_position, take.vio_quat_wxyz)
     cache_dir.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(target.name + ".partial.npz")
     np.savez(tmp, **out)

@@ -1,0 +1,23 @@
+# ego_pose finetune --bag BAG --out CKPT --config config/finetune.yaml
+# Field meanings: ego_pose_ros/dynamics/finetune.py, FinetuneConfig. Floats need a decimal point.
+terms: [r_hp, r_hq, r_hv, r_p_kin, r_a]
+adaptive_lambda: true
+w_hp: 0.3
+w_hq: 0.2
+w_hv: 0.1
+w_p: 0.2
+w_a: 0.2
+horizon: 60
+max_head_error_m: 0.5
+seed: 0
+workers: 2
+samples_per_iter: 2048
+iterations: 400
+max_minutes: 3.0
+epochs: 5
+minibatch: 512
+policy_lr: 0.00002
+value_lr: 0.0003
+value_warmup_iters: 2
+checkpoint_every: 20
+threads: 2
