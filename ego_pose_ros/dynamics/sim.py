@@ -36,7 +36,7 @@ class SceneSim:
         self.layout = layout
         self.model, self.object_layout = build_scene(self.objects)
         self.model.opt.timestep = 1.0 / physics_hz
-        self.tracker = PDTracker(self.model, layout, substeps)
+        self.tracker = PDTracker(self.model, layout, substeps, servo=True)
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
 

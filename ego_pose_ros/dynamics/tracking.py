@@ -11,6 +11,12 @@ FALL_HEAD_HEIGHT_M, or the pelvis below FALL_PELVIS_HEIGHT_M) is reported so tha
 can reset, as the seed does.
 
 The policy (a residual on q_d) builds on this; with a zero residual it is exactly this.
+
+``servo=True`` makes MuJoCo apply the same law itself: the tracker turns the model's motors
+into position servos (force kp (ctrl - q) within the torque limit, the damping staying
+implicit), sets the target once per control step and runs the substeps in one ``mj_step``
+call. It is the same motion (test_pd_equivalence: under 1e-6 rad over half a second) without a
+Python round trip per substep; the tracker then owns (and changes) the model.
 """
 
 from __future__ import annotations
@@ -25,9 +31,22 @@ FALL_HEAD_HEIGHT_M = 0.6
 FALL_PELVIS_HEIGHT_M = 0.3
 
 
+def to_position_servos(model: mujoco.MjModel, layout: JointLayout) -> None:
+    """Turn the humanoid's motors into position servos with its gains, in place."""
+    act = layout.actuator_of_joint
+    model.actuator_gaintype[act] = mujoco.mjtGain.mjGAIN_FIXED
+    model.actuator_gainprm[act, 0] = layout.kp
+    model.actuator_biastype[act] = mujoco.mjtBias.mjBIAS_AFFINE
+    model.actuator_biasprm[act, :3] = np.c_[np.zeros_like(layout.kp), -layout.kp,
+                                            np.zeros_like(layout.kp)]
+    model.actuator_ctrllimited[act] = 0
+    model.actuator_forcelimited[act] = 1
+    model.actuator_forcerange[act] = np.c_[-layout.torque_limit, layout.torque_limit]
+
+
 class PDTracker:
     def __init__(self, model: mujoco.MjModel, layout: JointLayout,
-                 substeps: int = spec.CONTROL_SUBSTEPS):
+                 substeps: int = spec.CONTROL_SUBSTEPS, servo: bool = False):
         self.model, self.layout, self.substeps = model, layout, substeps
         self.data = mujoco.MjData(model)
         self.head = model.body("head").id
@@ -35,6 +54,11 @@ class PDTracker:
         self.act = layout.actuator_of_joint
         # the D term that the model's implicit joint damping does not already apply
         self.kd_explicit = np.where(model.dof_damping[layout.joint_qvel] > 0, 0.0, layout.kd)
+        self.servo = servo
+        if servo:
+            if np.any(self.kd_explicit > 0):
+                raise ValueError("position servos need the D term as joint damping")
+            to_position_servos(model, layout)
 
     @property
     def dt(self) -> float:
@@ -54,6 +78,10 @@ class PDTracker:
     def step(self, target_angles: np.ndarray) -> bool:
         """Track ``target_angles`` (J,) for one control step; returns True on a fall."""
         L, d = self.layout, self.data
+        if self.servo:
+            d.ctrl[self.act] = target_angles
+            mujoco.mj_step(self.model, d, nstep=self.substeps)
+            return self.fallen()
         lo, hi = -L.torque_limit, L.torque_limit
         for _ in range(self.substeps):
             q = d.qpos[L.joint_qpos]
