@@ -97,6 +97,35 @@ def anchored(layout: JointLayout, q: np.ndarray, v: np.ndarray, root_pos: np.nda
     return q, v
 
 
+def _camera(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData,
+            q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Head camera position and optical-axis heading of a humanoid pose."""
+    scratch.qpos[:layout.nq] = q
+    mujoco.mj_kinematics(model, scratch)
+    site = layout.head_camera_site
+    axis = scratch.site_xmat[site].reshape(3, 3)[:, 2]
+    return scratch.site_xpos[site].copy(), float(np.arctan2(axis[1], axis[0]))
+
+
+def at_camera(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData,
+              q: np.ndarray, v: np.ndarray, cam_position: np.ndarray,
+              cam_quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A humanoid state moved and turned about the vertical so that its head camera is where
+    the camera's VIO pose says (horizontally) and looks the same way. The regressor's root is
+    integrated and drifts; the camera's trajectory is measured. ``scratch``: an MjData of
+    ``model`` to compute forward kinematics in."""
+    _, yaw = _camera(layout, model, scratch, q)
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, np.asarray(cam_quat_wxyz, float))
+    axis = R.reshape(3, 3)[:, 2]
+    q, v = anchored(layout, q, v, layout.root_pos(q),
+                    root_yaw(layout, q) + float(np.arctan2(axis[1], axis[0])) - yaw)
+    cam, _ = _camera(layout, model, scratch, q)
+    root = layout.root_pos(q).copy()
+    root[:2] += np.asarray(cam_position, float)[:2] - cam[:2]
+    return anchored(layout, q, v, root, root_yaw(layout, q))
+
+
 def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
                   kin_qpos: np.ndarray) -> np.ndarray:
     """The PD target of every hinge: the kinematic pose plus the residual (ours) or the action

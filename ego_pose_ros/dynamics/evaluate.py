@@ -4,7 +4,8 @@ Each take runs as it would online: the regressor's kinematic pose from the take'
 the first frame's true root position and heading, as PoseReg is scored), the objects placed
 where the marker-based object-pose estimator first sees them (on the VIO camera pose), the
 humanoid started from the kinematic pose of frame 0, and a fall resetting it to the kinematic
-pose of that frame. The zero-residual row is the same loop with a zero action: plain PD tracking
+pose of that frame; both placed so that the head camera is where VIO puts the camera (the
+regressor's root is integrated and drifts, the camera's pose is measured). The zero-residual row is the same loop with a zero action: plain PD tracking
 of the same kinematic targets. ``fall_resets`` is the mean number of resets per take.
 """
 
@@ -78,15 +79,18 @@ def objects_at(described: list[SceneObject], estimates: dict[str, np.ndarray],
     return out
 
 
-def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.ndarray]):
-    """(T, nq) simulated qpos of a take, and the number of fall resets."""
+def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.ndarray],
+             camera: tuple[np.ndarray, np.ndarray] | None = None):
+    """(T, nq) simulated qpos of a take, and the number of fall resets. ``camera``: the VIO
+    camera positions (T, 3) and quaternions (T, 4) that place the resets."""
     described = [SceneObject.from_description(d) for d in ref.objects]
+    cam = (lambda t: (camera[0][t], camera[1][t])) if camera is not None else (lambda t: None)
     runner.fall_resets = 0
-    runner.reset(ref.kin_qpos[0], objects_at(described, estimates, 0))
+    runner.reset(ref.kin_qpos[0], objects_at(described, estimates, 0), camera=cam(0))
     out = [runner.sim.qpos()]
     for t in range(1, ref.num_frames):
         step = runner.step(ref.kin_qpos[t], ref.kin_joint_vel[t], ref.phi[t],
-                           objects_at(described, estimates, t))
+                           objects_at(described, estimates, t), camera=cam(t))
         out.append(step.qpos)
     return np.array(out), runner.fall_resets
 
@@ -112,9 +116,11 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
     for path, ref_path in tqdm(list(zip(paths, refs)), unit="take", disable=not progress):
         ref = TakeReference.load(ref_path)
         estimates = object_estimates(path, layout, data_dir / "cache" / "objects")
+        take = read_take(path, layout, images=False)
+        camera = (take.vio_position, take.vio_quat_wxyz)
         entry = {"id": ref.take_id, "action": ref.action}
         for name, runner in runners.items():
-            qpos, resets = run_take(runner, ref, estimates)
+            qpos, resets = run_take(runner, ref, estimates, camera)
             m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
             m["fall_resets"] = float(resets)
             row = {k: m[k] for k in TABLE_KEYS}

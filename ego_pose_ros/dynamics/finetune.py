@@ -38,8 +38,7 @@ import numpy as np
 
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.env import (EnvConfig, anchored, kinematic_state, root_yaw,
-                                       target_angles)
+from ego_pose_ros.dynamics.env import EnvConfig, at_camera, kinematic_state, target_angles
 from ego_pose_ros.dynamics.observation import observation
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_ppo
 from ego_pose_ros.dynamics.reference import FPS, ground_truth_arrays, local_body_quats
@@ -228,6 +227,7 @@ class FinetuneEnv(gym.Env):
         self._obs: np.ndarray | None = None
         self._head_prev: np.ndarray | None = None
         self.t = self.end = 0
+        self._scratch = mujoco.MjData(self.sim.model)
         self._poses = {o.name: (np.asarray(o.position, float), o.quat_wxyz())
                        for o in self.sim.objects}
 
@@ -253,35 +253,11 @@ class FinetuneEnv(gym.Env):
         q, v = kinematic_state(self.layout, g.kin_qpos[start],
                                g.kin_qpos[start - 1] if start else None,
                                g.kin_joint_vel[start], FPS)
-        q, v = self._at_camera(q, v, start)
+        q, v = at_camera(self.layout, self.sim.model, self._scratch, q, v,
+                         g.vio_position[start], g.vio_quat[start])
         self.sim.reset(q, v, self._poses)
         self._head_prev = self.sim.data.site_xpos[self.layout.head_camera_site].copy()
         return self._observation(), {"frame": start}
-
-    def _camera(self, q: np.ndarray) -> tuple[np.ndarray, float]:
-        d = self.sim.data
-        d.qpos[:self.layout.nq] = q
-        mujoco.mj_kinematics(self.sim.model, d)
-        site = self.layout.head_camera_site
-        z = d.site_xmat[site].reshape(3, 3)[:, 2]  # optical axis
-        return d.site_xpos[site].copy(), float(np.arctan2(z[1], z[0]))
-
-    def _at_camera(self, q: np.ndarray, v: np.ndarray, t: int):
-        """The kinematic pose moved and turned about the vertical so that its head camera is
-        where VIO puts the camera (horizontally) and looks the same way: the regressor's root
-        drifts, the camera's trajectory is what fine-tuning trusts."""
-        g, L = self.target, self.layout
-        _, cam_yaw = self._camera(q)
-        z = g.vio_quat[t]
-        R = np.empty(9)
-        mujoco.mju_quat2Mat(R, z)
-        axis = R.reshape(3, 3)[:, 2]
-        q, v = anchored(L, q, v, L.root_pos(q),
-                        root_yaw(L, q) + float(np.arctan2(axis[1], axis[0])) - cam_yaw)
-        cam, _ = self._camera(q)
-        root = L.root_pos(q).copy()
-        root[:2] += g.vio_position[t, :2] - cam[:2]
-        return anchored(L, q, v, root, root_yaw(L, q))
 
     def terms(self) -> dict[str, float]:
         """The fine-tuning terms of the simulated state against frame t (r_a needs the mean

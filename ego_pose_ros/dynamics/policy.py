@@ -20,11 +20,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import torch
 from torch import nn
 
-from ego_pose_ros.dynamics.env import EnvConfig, kinematic_state, target_angles
+from ego_pose_ros.dynamics.env import EnvConfig, at_camera, kinematic_state, target_angles
 from ego_pose_ros.dynamics.observation import ObservationLayout, observation
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -183,10 +184,17 @@ class PolicyRunner:
                         self.env_config.substeps)
 
     def reset(self, initial_qpos: np.ndarray, objects: list[SceneObject] | None = None,
-              initial_qvel: np.ndarray | None = None) -> None:
+              initial_qvel: np.ndarray | None = None, camera=None) -> None:
+        """Start from ``initial_qpos``; with ``camera`` (VIO position, quaternion w x y z of the
+        head camera) the pose is first placed so that its head camera is there."""
         objects = list(objects or [])
         self.sim = self._scene(objects)
-        self.sim.reset(self.layout.check_qpos(initial_qpos), initial_qvel, self._poses(objects))
+        q = self.layout.check_qpos(initial_qpos)
+        v = np.zeros(self.layout.nv) if initial_qvel is None else np.asarray(initial_qvel, float)
+        if camera is not None:
+            q, v = at_camera(self.layout, self.sim.model, mujoco.MjData(self.sim.model), q, v,
+                             *camera)
+        self.sim.reset(q, v, self._poses(objects))
         self._kin_prev = np.asarray(initial_qpos, float).copy()
 
     def _rebuild(self, objects: list[SceneObject]) -> None:
@@ -211,15 +219,22 @@ class PolicyRunner:
         return self.mean(self.norm(obs.astype(float)))
 
     def reset_state(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray | None,
-                    kin_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+                    kin_prev: np.ndarray | None, camera=None) -> tuple[np.ndarray, np.ndarray]:
         """The state the fail-safe resets to: the kinematic pose, moving with the kinematic
         velocities (root by finite difference from the previous frame), as training starts
-        episodes from a pose with its velocity. Zero velocity without a previous frame."""
-        return kinematic_state(self.layout, kin_qpos, kin_prev, kin_joint_vel,
+        episodes from a pose with its velocity; with ``camera``, placed at the camera's VIO
+        pose (:func:`at_camera`)."""
+        q, v = kinematic_state(self.layout, kin_qpos, kin_prev, kin_joint_vel,
                                1.0 / self.sim.dt)
+        if camera is not None:
+            q, v = at_camera(self.layout, self.sim.model, mujoco.MjData(self.sim.model), q, v,
+                             *camera)
+        return q, v
 
     def step(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray, phi: np.ndarray,
-             objects: list[SceneObject] | None = None) -> SimStep:
+             objects: list[SceneObject] | None = None, camera=None) -> SimStep:
+        """One frame. ``camera``: the head camera's VIO pose of the frame (position,
+        quaternion w x y z), used where the humanoid must be reset."""
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
         kin_qpos = self.layout.check_qpos(kin_qpos)
@@ -230,7 +245,7 @@ class PolicyRunner:
         fell = self.sim.step(target_angles(variant, self.layout, a, kin_qpos))
         if fell:
             self.fall_resets += 1
-            q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev)
+            q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev, camera)
             self.sim.reset(q, v, self.sim.object_poses())
         self._kin_prev = kin_qpos.copy()
         return SimStep(self.sim.qpos(), self.sim.qvel(), self.sim.body_pos().copy(),
