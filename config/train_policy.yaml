@@ -5,7 +5,7 @@ seed: 0
 workers: 2
 samples_per_iter: 4096
 iterations: 2000
-max_minutes: 75.0
+max_minutes: 50.0
 epochs: 5
 minibatch: 1024
 gamma: 0.95

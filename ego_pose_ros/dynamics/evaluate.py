@@ -4,8 +4,7 @@ Each take runs as it would online: the regressor's kinematic pose from the take'
 the first frame's true root position and heading, as PoseReg is scored), the objects placed
 where the marker-based object-pose estimator first sees them (on the VIO camera pose), the
 humanoid started from the kinematic pose of frame 0, and a fall resetting it to the kinematic
-pose of that frame; both placed so that the head camera is where VIO puts the camera (the
-regressor's root is integrated and drifts, the camera's pose is measured). The zero-residual row is the same loop with a zero action: plain PD tracking
+pose of that frame, which is the root trajectory the policy follows. The zero-residual row is the same loop with a zero action: plain PD tracking
 of the same kinematic targets. ``fall_resets`` is the mean number of resets per take.
 """
 
@@ -116,11 +115,9 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
     for path, ref_path in tqdm(list(zip(paths, refs)), unit="take", disable=not progress):
         ref = TakeReference.load(ref_path)
         estimates = object_estimates(path, layout, data_dir / "cache" / "objects")
-        take = read_take(path, layout, images=False)
-        camera = (take.vio_position, take.vio_quat_wxyz)
         entry = {"id": ref.take_id, "action": ref.action}
         for name, runner in runners.items():
-            qpos, resets = run_take(runner, ref, estimates, camera)
+            qpos, resets = run_take(runner, ref, estimates)
             m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
             m["fall_resets"] = float(resets)
             row = {k: m[k] for k in TABLE_KEYS}

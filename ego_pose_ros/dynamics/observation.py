@@ -14,7 +14,10 @@ o_t (objects): the OBJECT_SLOTS objects nearest to the root, each as present, ki
 q_bar_t (kinematic target of the frame being simulated): root height; gravity in the
     kinematic root frame; hinge angles; hinge angles minus the simulated ones; root linear
     velocity in its heading frame and yaw rate, by finite difference of the kinematic root
-    (what the topics carry); hinge velocities.
+    (what the topics carry); hinge velocities; and (``root_target``) where the kinematic root
+    is relative to the simulated one: its position in the simulated heading frame and the
+    heading difference (cos, sin), so that the simulation can follow the target's trajectory
+    and not only its local motion.
 
 The EgoPose baseline sees z_t and phi_t only.
 """
@@ -63,6 +66,7 @@ class ObservationLayout:
     num_joints: int
     num_bodies: int
     phi_dim: int
+    root_target: bool = True  # checkpoints from before it have no such part
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -78,7 +82,9 @@ class ObservationLayout:
 
     @property
     def kinematic_dim(self) -> int:
-        return 1 + 3 + 3 * self.num_joints + 3 + 1 if self.variant == "ours" else 0
+        if self.variant != "ours":
+            return 0
+        return 1 + 3 + 3 * self.num_joints + 3 + 1 + (5 if self.root_target else 0)
 
     def parts(self) -> dict[str, slice]:
         """name -> slice of the flat vector (z, phi, o, q_bar; the last two for ours only)."""
@@ -97,6 +103,7 @@ class ObservationLayout:
     def describe(self) -> dict:
         return {"variant": self.variant, "num_joints": self.num_joints,
                 "num_bodies": self.num_bodies, "phi_dim": self.phi_dim,
+                "root_target": self.root_target,
                 "parts": {k: [v.start, v.stop] for k, v in self.parts().items()}}
 
 
@@ -138,8 +145,11 @@ def object_features(objects: list[ObjectState], root: np.ndarray, yaw: float) ->
 
 
 def kinematic_features(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.ndarray | None,
-                       kin_joint_vel: np.ndarray, sim_angles: np.ndarray,
-                       fps: float) -> np.ndarray:
+                       kin_joint_vel: np.ndarray, sim_angles: np.ndarray, fps: float,
+                       sim_root: np.ndarray | None = None,
+                       sim_yaw: float | None = None) -> np.ndarray:
+    """The q_bar part; with ``sim_root`` and ``sim_yaw``, also the kinematic root relative to
+    the simulated one."""
     root = kin_qpos[layout.root_qpos:layout.root_qpos + 3]
     yaw, gravity = _yaw_and_tilt(kin_qpos[layout.root_qpos + 3:layout.root_qpos + 7])
     angles = kin_qpos[layout.joint_qpos]
@@ -149,8 +159,11 @@ def kinematic_features(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.n
         prev_yaw, _ = _yaw_and_tilt(kin_prev[layout.root_qpos + 3:layout.root_qpos + 7])
         lin = _to_heading((root - kin_prev[layout.root_qpos:layout.root_qpos + 3]) * fps, yaw)
         yaw_rate = float(wrap_angle(yaw - prev_yaw)) * fps
-    return np.concatenate([[root[2]], gravity, angles, angles - sim_angles, kin_joint_vel, lin,
-                           [yaw_rate]])
+    parts = [[root[2]], gravity, angles, angles - sim_angles, kin_joint_vel, lin, [yaw_rate]]
+    if sim_root is not None:
+        d = float(wrap_angle(yaw - sim_yaw))
+        parts += [_to_heading(root - sim_root, sim_yaw), [np.cos(d), np.sin(d)]]
+    return np.concatenate(parts)
 
 
 def observation(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel, body_pos,
@@ -161,8 +174,9 @@ def observation(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel, 
     if obs_layout.variant == "ours":
         root = qpos[layout.root_qpos:layout.root_qpos + 3]
         parts.append(object_features(objects or [], root, yaw))
-        parts.append(kinematic_features(layout, kin_qpos, kin_prev, kin_joint_vel,
-                                        qpos[layout.joint_qpos], fps))
+        parts.append(kinematic_features(
+            layout, kin_qpos, kin_prev, kin_joint_vel, qpos[layout.joint_qpos], fps,
+            *((root, yaw) if obs_layout.root_target else (None, None))))
     out = np.concatenate(parts).astype(np.float32)
     if out.shape != (obs_layout.dim,):
         raise ValueError(f"observation has {out.shape[0]} values, the layout expects "

@@ -98,7 +98,8 @@ class Normaliser:
 
 def obs_layout_from(payload: dict) -> ObservationLayout:
     d = payload["obs_layout"]
-    return ObservationLayout(d["variant"], d["num_joints"], d["num_bodies"], d["phi_dim"])
+    return ObservationLayout(d["variant"], d["num_joints"], d["num_bodies"], d["phi_dim"],
+                             bool(d.get("root_target", False)))
 
 
 def load(path: str | Path, joint_names: tuple[str, ...] | None = None) -> dict:

@@ -3,8 +3,6 @@
 Subscribes  [reliable]:
   /ego/kinematic/joint_states, /ego/kinematic/root (kinematic_node): the target pose q_bar_t
   /ego/kinematic/context (kinematic_node, 32FC1 1 x D): the visual context phi_t (mode policy)
-  /ego/head/pose (camera_vio_node): the camera's VIO pose at the image stamp; a reset (the
-      first frame, a fall) places the kinematic pose so that its head camera is there
   /ego/objects/<name>/pose (object_pose_node): where the objects are
   /take/info (std_msgs/String, transient-local): the objects' shapes
 Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
@@ -82,7 +80,6 @@ class PhysicsPolicyNode(Node):
         self.joints: dict[int, tuple] = {}
         self.roots: dict[int, tuple] = {}
         self.contexts: dict[int, np.ndarray] = {}
-        self.heads: dict[int, tuple] = {}
         self.frames = 0
         self.step_ms: list[float] = []
         self.diag = Diagnostics(self)
@@ -99,7 +96,6 @@ class PhysicsPolicyNode(Node):
         if self.needs_phi:
             self.create_subscription(Image, "/ego/kinematic/context", self.on_context,
                                      qos.PIPELINE)
-        self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.PIPELINE)
         self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
         self.parents = [int(humanoid.body_parentid[b]) for b in self.layout.body_ids]
         self.get_logger().info(f"physics_policy_node in mode {self.params.mode}"
@@ -150,15 +146,6 @@ class PhysicsPolicyNode(Node):
             return
         self._pair(self.roots, convert.stamp_to_ns(msg.header.stamp), pose)
 
-    def on_head(self, msg: PoseStamped) -> None:
-        try:
-            self.heads[convert.stamp_to_ns(msg.header.stamp)] = convert.pose_to_arrays(msg.pose)
-        except convert.ConversionError as exc:
-            self.get_logger().warning(f"malformed head pose: {exc}", throttle_duration_sec=2.0)
-            return
-        while len(self.heads) > PENDING:
-            self.heads.pop(min(self.heads))
-
     def on_context(self, msg: Image) -> None:
         try:
             phi = convert.float_image_to_array(msg).ravel()
@@ -199,13 +186,12 @@ class PhysicsPolicyNode(Node):
     def step(self, stamp: int, q_bar: np.ndarray, joint_vel: np.ndarray, phi) -> None:
         t0 = time.perf_counter()
         objects = self._placed_objects()
-        camera = self.heads.get(stamp)  # None (no VIO for this image): reset where it is
         if not self.started:
-            self.runner.reset(q_bar, objects, camera=camera)
+            self.runner.reset(q_bar, objects)
             self.started = True
             pos, quat = self.runner.sim.body_pos(), self.runner.sim.body_quat()
         else:
-            out = self.runner.step(q_bar, joint_vel, phi, objects, camera=camera)
+            out = self.runner.step(q_bar, joint_vel, phi, objects)
             pos, quat = out.body_pos, out.body_quat
         self.step_ms.append((time.perf_counter() - t0) * 1000)
         self.frames += 1
