@@ -20,6 +20,7 @@ obs_clip: 5.0
 value_warmup_iters: 3
 horizon: 90
 kinematic_init_fraction: 0.5
+root_target: true
 max_root_error_m: 0.5
 checkpoint_every: 10
 threads: 1

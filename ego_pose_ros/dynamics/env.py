@@ -43,6 +43,8 @@ class EnvConfig:
     # kinematic velocities, placed at the true root position and heading) instead of the
     # ground truth: the state the test-time fail-safe resets to
     kinematic_init_fraction: float = 0.0
+    # the kinematic root relative to the simulated one in the state (ObservationLayout)
+    root_target: bool = True
     weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
 
     def to_dict(self) -> dict:
@@ -146,7 +148,8 @@ class EgoPoseEnv(gym.Env):
         self.layout = layout
         self.config = config or EnvConfig()
         self.obs_layout = ObservationLayout(variant, layout.num_joints, len(layout.body_ids),
-                                            references[0].phi.shape[1])
+                                            references[0].phi.shape[1],
+                                            self.config.root_target)
         self.variant = variant
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_layout.dim,),
                                                 np.float32)

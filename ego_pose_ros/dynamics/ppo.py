@@ -79,6 +79,8 @@ class PPOConfig:
     kinematic_init_fraction: float = 0.0
     """Share of episodes started from the kinematic pose (the test-time reset) instead of the
     ground truth (EnvConfig)."""
+    root_target: bool = True
+    """The kinematic root relative to the simulated one in the state (ObservationLayout)."""
     checkpoint_every: int = 10
     threads: int = 2
     """torch CPU threads of the main process."""
@@ -90,7 +92,8 @@ class PPOConfig:
     def env_config(self) -> EnvConfig:
         return EnvConfig(horizon=self.horizon, max_root_error_m=self.max_root_error_m,
                          start_frames=tuple(self.start_frames),
-                         kinematic_init_fraction=self.kinematic_init_fraction)
+                         kinematic_init_fraction=self.kinematic_init_fraction,
+                         root_target=self.root_target)
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,
