@@ -143,7 +143,8 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
             publishers={"/ego/flow": 1, "/ego/kinematic/joint_states": 1,
                         "/ego/pose/joint_states": 1},
             subscribers={"/ego/flow": 1, "/ego/kinematic/joint_states": 2,
-                         "/ego/pose/joint_states": 2, "/ego/head/pose": 2},
+                         "/ego/kinematic/context": 2, "/ego/pose/joint_states": 2,
+                         "/ego/head/pose": 2},
             timeout=60.0, alive=lambda: not graph.dead())
         if missing:
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
