@@ -1,8 +1,9 @@
 """`ego_pose bench`: where the time goes, measured on the machine it runs on, in one run.
 
 - physics: MuJoCo steps per second of our humanoid in a take's scene (the policy's physics
-  rate, PD control) beside gymnasium's Humanoid-v5 model (its own MJCF and timestep, zero
-  control, lying in contact after it falls), and the same per degree of freedom (steps/s x nv);
+  rate) beside gymnasium's Humanoid-v5 model (its own MJCF and timestep), both with zero
+  control and lying in contact after they fall, and the same per degree of freedom
+  (steps/s x nv); also ours holding a pose with its PD servos;
 - each stage per frame on the sit sample: optical flow, regressor step, marker detection and
   PnP, policy step (physics substeps + MLP), message conversion (median and p95, ms);
 - the whole graph (`ego_pose run` on the sit sample): the real-time factor when the player is
@@ -28,7 +29,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-SAMPLES = Path(__file__).resolve().parents[2] / "bags" / "samples"
+
+
+def samples_dir() -> Path:
+    """The shipped sample takes (in this checkout, or installed under share/)."""
+    from ego_pose_ros.evaluation.run import default_bag
+
+    return default_bag().parent
 
 
 def _stats(ms: np.ndarray) -> dict:
@@ -63,8 +70,9 @@ def _steps_per_s(model: mujoco.MjModel, data: mujoco.MjData, steps: int, ctrl=No
 
 
 def physics(steps: int = 5000) -> dict:
-    """Our humanoid in the sit sample's scene (chair, room) under PD holding the first pose,
-    beside gymnasium's Humanoid-v5 model."""
+    """Our humanoid in the sit sample's scene (chair, room), with zero control as gymnasium's
+    model (both fall into contact), and holding its first pose with its PD servos; beside
+    gymnasium's Humanoid-v5 model."""
     import gymnasium
 
     from ego_pose_ros.dataset.reader import read_take
@@ -75,7 +83,7 @@ def physics(steps: int = 5000) -> dict:
     from ego_pose_ros.scene.objects import SceneObject
 
     layout = JointLayout.from_model(load_model())
-    take = read_take(SAMPLES / "take_0000", layout, images=False)
+    take = read_take(samples_dir() / "take_0000", layout, images=False)
     cfg = EnvConfig()
     sim = SceneSim([SceneObject.from_description(d) for d in take.info["objects"]], layout,
                    cfg.physics_hz, cfg.substeps)
@@ -83,19 +91,19 @@ def physics(steps: int = 5000) -> dict:
     target = layout.joint_angles(take.qpos[0])
     d, act = sim.data, layout.actuator_of_joint
 
-    def pd():
-        d.ctrl[act] = np.clip(layout.kp * (target - d.qpos[layout.joint_qpos]),
-                              -layout.torque_limit, layout.torque_limit)
+    def hold():  # the scene's PD servos hold the first pose
+        d.ctrl[act] = target
 
-    ours_pd = _steps_per_s(sim.model, d, steps, pd)
+    ours_pd = _steps_per_s(sim.model, d, steps, hold)
     sim.reset(take.qpos[0])
+    d.ctrl[:] = 0.0
     ours = _steps_per_s(sim.model, d, steps)
     gym_xml = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "humanoid.xml"
     gm = mujoco.MjModel.from_xml_path(str(gym_xml))
     gd = mujoco.MjData(gm)
     mujoco.mj_resetData(gm, gd)
     gym = _steps_per_s(gm, gd, steps)
-    return {"sim_steps_per_s": round(ours), "sim_steps_per_s_with_pd_in_python": round(ours_pd),
+    return {"sim_steps_per_s": round(ours), "sim_steps_per_s_holding_a_pose": round(ours_pd),
             "sim_nv": int(sim.model.nv), "sim_timestep_s": float(sim.model.opt.timestep),
             "gym_humanoid_steps_per_s": round(gym), "gym_humanoid_nv": int(gm.nv),
             "gym_humanoid_timestep_s": float(gm.opt.timestep),
@@ -119,7 +127,7 @@ def stages(policy: str | None = None) -> dict:
     from ego_pose_ros.scene.objects import SceneObject
 
     layout = JointLayout.from_model(load_model())
-    take = read_take(SAMPLES / "take_0000", layout, images=True)
+    take = read_take(samples_dir() / "take_0000", layout, images=True)
     T = take.num_frames
     K = np.asarray(take.camera["K"], float).reshape(3, 3)
     flow_ex = FlowExtractor()
@@ -169,8 +177,8 @@ def stages(policy: str | None = None) -> dict:
 def graph(tmp: Path) -> dict:
     from ego_pose_ros.evaluation.run import run
 
-    fast = run(SAMPLES / "take_0000", tmp / "fast", rate=0.0, render=False)
-    live = run(SAMPLES / "take_0000", tmp / "live", rate=1.0, render=False)
+    fast = run(samples_dir() / "take_0000", tmp / "fast", rate=0.0, render=False)
+    live = run(samples_dir() / "take_0000", tmp / "live", rate=1.0, render=False)
     return {"realtime_factor": fast.get("realtime_factor"),
             "fast_frames": f"{fast['frames_out']}/{fast['frames_in']}",
             "fast_dropped_frames": fast["frames_in"] - fast["frames_out"],
@@ -184,7 +192,7 @@ def training(tmp: Path, iterations: int = 4) -> dict:
     from ego_pose_ros.kinematic.train import TrainConfig, train
 
     data = tmp / "samples"
-    shutil.copytree(SAMPLES, data)
+    shutil.copytree(samples_dir(), data)
     refs = reference_paths(data, None)
     out = {}
     for workers in (1, 2):
@@ -232,7 +240,7 @@ def format_report(r: dict) -> str:
     p = r["physics"]
     lines += [f"  ours      {p['sim_steps_per_s']:>8} steps/s  nv {p['sim_nv']:>3}  "
               f"{p['dof_steps_per_s']:>9} dof-steps/s  (timestep {p['sim_timestep_s']:.5f} s; "
-              f"{p['sim_steps_per_s_with_pd_in_python']} steps/s with the PD law in Python)",
+              f"{p['sim_steps_per_s_holding_a_pose']} steps/s holding a pose with its PD servos)",
               f"  gym       {p['gym_humanoid_steps_per_s']:>8} steps/s  nv "
               f"{p['gym_humanoid_nv']:>3}  {p['gym_dof_steps_per_s']:>9} dof-steps/s",
               f"  ratio     {p['steps_ratio']:.2f} per step, {p['per_dof_ratio']:.2f} per degree "
