@@ -37,6 +37,7 @@ import mujoco
 import numpy as np
 
 from ego_pose_ros.configfile import from_yaml
+from ego_pose_ros.dataset.record import head_camera_track
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics.env import EnvConfig, at_camera, kinematic_state, target_angles
 from ego_pose_ros.dynamics.observation import observation
@@ -138,19 +139,6 @@ class RecordingTarget:
             meta = json.loads(str(z["meta"]))
             arrays = {k: z[k] for k in z.files if k != "meta"}
         return cls(meta["take_id"], meta["objects"], **arrays)
-
-
-def head_camera_track(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray):
-    """(positions (T, 3), rotation matrices (T, 3, 3)) of the head camera over a qpos
-    sequence."""
-    data = mujoco.MjData(model)
-    pos, mat = np.empty((len(qpos), 3)), np.empty((len(qpos), 3, 3))
-    for t, q in enumerate(qpos):
-        data.qpos[:layout.nq] = q
-        mujoco.mj_kinematics(model, data)
-        pos[t] = data.site_xpos[layout.head_camera_site]
-        mat[t] = data.site_xmat[layout.head_camera_site].reshape(3, 3)
-    return pos, mat
 
 
 def camera_velocity(pos: np.ndarray, mat: np.ndarray, fps: float) -> np.ndarray:

@@ -30,7 +30,8 @@ from ego_pose_ros.dynamics.observation import ObservationLayout, observation
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
-from ego_pose_ros.kinematic.checkpoint import CheckpointError, save  # noqa: F401 (re-export)
+from ego_pose_ros.kinematic.checkpoint import (  # noqa: F401 (CheckpointError, save: re-export)
+    CheckpointError, load_checked, save)
 from ego_pose_ros.scene.objects import SceneObject
 
 FORMAT = "ego_pose_ros/policy"
@@ -105,25 +106,7 @@ def obs_layout_from(payload: dict) -> ObservationLayout:
 def load(path: str | Path, joint_names: tuple[str, ...] | None = None) -> dict:
     """Load and check a policy checkpoint (``torch.load(weights_only=True)``)."""
     path = Path(path)
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise CheckpointError(f"{path}: no such policy checkpoint") from None
-    except Exception as exc:
-        raise CheckpointError(f"{path}: not a readable torch checkpoint: {exc}") from exc
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
-        raise CheckpointError(f"{path}: expected a {FORMAT} checkpoint, found {found!r}")
-    missing = [k for k in REQUIRED if k not in payload]
-    if missing:
-        raise CheckpointError(f"{path}: policy checkpoint lacks {missing}")
-    if payload["version"] != VERSION:
-        raise CheckpointError(f"{path}: policy checkpoint version {payload['version']}, this "
-                              f"code reads version {VERSION}")
-    if joint_names is not None and tuple(payload["joint_names"]) != tuple(joint_names):
-        raise CheckpointError(
-            f"{path}: trained for a humanoid with {len(payload['joint_names'])} joints, this "
-            f"one has {len(joint_names)}: wrong joint layout")
+    payload = load_checked(path, FORMAT, VERSION, REQUIRED, joint_names, "policy checkpoint")
     layout = obs_layout_from(payload)
     want = layout.dim
     first = payload["policy"]["mean.0.weight"].shape[1]
