@@ -110,7 +110,8 @@ def physics(steps: int = 5000) -> dict:
             "steps_ratio": round(ours / gym, 3),
             "dof_steps_per_s": round(ours * sim.model.nv),
             "gym_dof_steps_per_s": round(gym * gm.nv),
-            "per_dof_ratio": round(ours * sim.model.nv / (gym * gm.nv), 3)}
+            # from the reported (rounded) figures, so that the report agrees with itself
+            "per_dof_ratio": round(round(ours * sim.model.nv) / round(gym * gm.nv), 3)}
 
 
 def stages(policy: str | None = None) -> dict:
