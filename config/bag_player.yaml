@@ -8,6 +8,7 @@ bag_player:
     start_offset: 0.0
     topics: ""
     publish_clock: true
+    reliable_sensors: false
     wait_for_subscribers: ""
     wait_timeout_s: 30.0
     start_delay: 0.5

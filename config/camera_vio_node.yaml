@@ -4,3 +4,4 @@ camera_vio_node:
     flow_cell: 4
     max_vio_gap_s: 0.1
     vio_wait_s: 0.5
+    reliable_input: false

@@ -92,3 +92,24 @@ def test_plays_sqlite3_storage_and_a_bare_mcap_file(tmp_path):
                 code, err = stop(proc)
         assert code == 0, err
         assert len(got) >= 0.95 * FRAMES, f"{len(got)} /gt/root from {bag.name}: {err[-1500:]}"
+
+
+def test_reliable_sensors_reach_a_reliable_subscriber_completely():
+    """``ego_pose run`` replays over a reliable sensor link (camera_vio_node reliable_input):
+    a reliable subscriber matches only a reliable publisher, and gets every message."""
+    domain = 16
+    got = []
+    with graph.Listener(domain) as listener:
+        listener.subscribe(CameraInfo, "/camera/camera_info", got.append, qos.REPLAY_SENSOR)
+        proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=4.0", "-p",
+                     "reliable_sensors:=true", "-p", "topics:=/camera/camera_info", "-p",
+                     "wait_for_subscribers:=/camera/camera_info")
+        try:
+            listener.spin_until(lambda: proc.poll() is not None, 60, "bag_player to finish")
+            listener.drain(lambda: len(got) >= FRAMES)
+        finally:
+            code, err = stop(proc)
+    assert code == 0, err
+    assert len(got) == FRAMES, f"/camera/camera_info: {len(got)} of {FRAMES} arrived"
+    assert qos.for_topic("/camera/image_raw", reliable_sensors=True) is qos.REPLAY_SENSOR
+    assert qos.for_topic("/camera/image_raw") is qos.SENSOR

@@ -137,6 +137,8 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         for name in NODES:
             if name == "physics_policy_node" and policy:
                 graph.start(name, "-p", f"checkpoint:={Path(policy).resolve()}")
+            elif name == "camera_vio_node":
+                graph.start(name, "-p", "reliable_input:=true")  # the player's replay link
             else:
                 graph.start(name)
         missing = watch.wait_for(
@@ -152,6 +154,7 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         inputs = [*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO]
         pace = ["-p", "pace_topic:=/ego/pose/joint_states"] if rate == 0.0 else []
         player = graph.start("bag_player", *pace, "-p", f"bag:={bag}", "-p", f"rate:={rate}",
+                             "-p", "reliable_sensors:=true",
                              "-p", f"topics:={','.join(t for t in inputs if t in topics)}",
                              "-p", f"start_delay:={MATCH_DELAY_S}", "-p",
                              f"wait_for_subscribers:={images[0]},{rec.VIO}")

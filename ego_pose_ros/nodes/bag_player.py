@@ -18,6 +18,9 @@ Parameters:
   loop (bool, false)            start again at the end
   start_offset (double, 0.0)    seconds of the recording to skip
   topics (string, "")           comma-separated topics to play; empty plays all
+  reliable_sensors (bool, false)  publish the sensor topics (/camera/*, /vio/*) reliable
+                                (qos.REPLAY_SENSOR) instead of sensor-data QoS; best-effort
+                                subscribers still match, reliable ones lose no frame
   publish_clock (bool, true)    publish /clock (rosgraph_msgs/Clock) with the bag time
   wait_for_subscribers (string, "")  comma-separated topics that must each have a
                                 subscriber before playing
@@ -62,6 +65,7 @@ class Params:
     start_offset: float = 0.0
     topics: str = ""
     publish_clock: bool = True
+    reliable_sensors: bool = False
     start_delay: float = 0.5
     wait_for_subscribers: str = ""
     wait_timeout_s: float = 30.0
@@ -103,7 +107,8 @@ class BagPlayer(Node):
         for c in self.connections:
             if c.topic not in self.publishers_:
                 self.publishers_[c.topic] = self.create_publisher(
-                    message_class(c.msgtype), c.topic, qos.for_topic(c.topic))
+                    message_class(c.msgtype), c.topic,
+                    qos.for_topic(c.topic, self.params.reliable_sensors))
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) \
             if self.params.publish_clock else None
         self.played = 0
@@ -145,10 +150,12 @@ class BagPlayer(Node):
     def publish_latched(self) -> None:
         """Publish the transient-local topics' messages now, ahead of the playback."""
         latched = [c for c in self.connections if c.topic in qos.LATCHED_TOPICS]
+        self.latched_done = {c.topic for c in latched}
+        if not latched:
+            return  # (rosbags reads every connection when given none)
         for conn, stamp, raw in self.reader.messages(connections=latched):
             self.publishers_[conn.topic].publish(bytes(raw))
             self.played += 1
-        self.latched_done = {c.topic for c in latched}
 
     def play_once(self) -> None:
         start_ns = self.reader.start_time + int(self.params.start_offset * 1e9)

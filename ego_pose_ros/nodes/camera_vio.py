@@ -15,6 +15,10 @@ Parameters:
   flow_cell (int, 4)          pixels per flow cell
   max_vio_gap_s (double, 0.1) interpolate VIO only between samples this close to the image
   vio_wait_s (double, 0.5)    how long an image may wait for the VIO that covers it
+  reliable_input (bool, false)  subscribe reliable (qos.REPLAY_SENSOR) instead of
+                              sensor-data QoS: for replaying a recording with a player that
+                              publishes reliable (``ego_pose run``), so no frame is lost;
+                              a best-effort camera driver does not match it
 Images are processed in stamp order; an image older than the last one processed, or one
 whose VIO never arrives, is skipped with a warning. A malformed message is counted, logged
 and skipped; the node keeps running.
@@ -45,6 +49,7 @@ class Params:
     flow_cell: int = 4
     max_vio_gap_s: float = 0.1
     vio_wait_s: float = 0.5
+    reliable_input: bool = False
 
     def validate(self) -> str | None:
         if self.flow_cell < 1:
@@ -69,11 +74,12 @@ class CameraVioNode(Node):
         self.diag = Diagnostics(self)
         self.flow_pub = self.create_publisher(Image, "/ego/flow", qos.PIPELINE)
         self.head_pub = self.create_publisher(PoseStamped, "/ego/head/pose", qos.PIPELINE)
-        self.create_subscription(Image, "/camera/image_raw", self.on_image, qos.SENSOR)
+        sensor = qos.REPLAY_SENSOR if self.params.reliable_input else qos.SENSOR
+        self.create_subscription(Image, "/camera/image_raw", self.on_image, sensor)
         self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
-                                 self.on_image, qos.SENSOR)
-        self.create_subscription(CameraInfo, "/camera/camera_info", self.on_info, qos.SENSOR)
-        self.create_subscription(Odometry, "/vio/odometry", self.on_vio, qos.SENSOR)
+                                 self.on_image, sensor)
+        self.create_subscription(CameraInfo, "/camera/camera_info", self.on_info, sensor)
+        self.create_subscription(Odometry, "/vio/odometry", self.on_vio, sensor)
         self.create_timer(0.05, self.expire)
 
     def _malformed(self, what: str, exc: Exception) -> None:
