@@ -41,6 +41,7 @@ METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
 # The graph is up when every subscription exists; each publisher then still has to match
 # its subscribers before the first message, which under load takes up to about a second.
 MATCH_DELAY_S = 1.5
+IN_FLIGHT = 2  # rate 0: images ahead of the graph's output
 
 
 class RunError(RuntimeError):
@@ -113,7 +114,7 @@ class Graph:
 
 
 def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
-              policy: str | None = None) -> dict:
+              policy: str | None = None, in_flight: int = IN_FLIGHT) -> dict:
     from ego_pose_ros.ros.watch import GraphWatch
 
     bag = Path(bag)
@@ -152,9 +153,10 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
                            f"logs in {out}")
         inputs = [*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO]
-        pace = ["-p", "pace_topic:=/ego/pose/joint_states"] if rate == 0.0 else []
+        pace = ["-p", "pace_topic:=/ego/pose/joint_states", "-p",
+                f"max_in_flight:={in_flight}"] if rate == 0.0 else []
         player = graph.start("bag_player", *pace, "-p", f"bag:={bag}", "-p", f"rate:={rate}",
-                             "-p", "reliable_sensors:=true",
+                             "-p", "reliable_sensors:=true", "-p", "publish_clock:=false",
                              "-p", f"topics:={','.join(t for t in inputs if t in topics)}",
                              "-p", f"start_delay:={MATCH_DELAY_S}", "-p",
                              f"wait_for_subscribers:={images[0]},{rec.VIO}")
@@ -312,13 +314,13 @@ def format_metrics(result: dict) -> str:
 
 
 def run(bag: Path | None, out: Path, rate: float, render: bool = True,
-        policy: str | None = None) -> dict:
+        policy: str | None = None, in_flight: int = IN_FLIGHT) -> dict:
     """``policy``: the physics node's checkpoint (None: the shipped one)."""
     bag = Path(bag) if bag else default_bag()
     out = Path(out)
     if policy and not Path(policy).is_file():
         raise RunError(f"{policy}: no such policy checkpoint")
-    live = run_graph(bag, out, rate, policy=policy)
+    live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight)
     result = evaluate_run(bag, out, live)
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
     fd, tmp = tempfile.mkstemp(dir=out, suffix=".tmp")

@@ -126,7 +126,10 @@ class BagPlayer(Node):
         """Hold the next image until the graph's output is at most max_in_flight behind."""
         deadline = time.monotonic() + self.params.pace_timeout_s
         while self.images_sent - self.outputs_seen - self.pace_skips >= self.params.max_in_flight:
-            rclpy.spin_once(self, timeout_sec=0.002)
+            # spin_once returns as soon as an output arrives: a long timeout costs no latency,
+            # and a short one would keep the player polling the wait set (a profile showed
+            # half of the player's CPU there)
+            rclpy.spin_once(self, timeout_sec=max(0.0, min(0.1, deadline - time.monotonic())))
             if time.monotonic() > deadline:
                 self.pace_skips += 1  # the graph dropped one: do not wait for it again
                 self.get_logger().warning("no output for an image within pace_timeout_s",

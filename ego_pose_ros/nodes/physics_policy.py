@@ -30,7 +30,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, String
@@ -97,7 +97,10 @@ class PhysicsPolicyNode(Node):
             self.create_subscription(Image, "/ego/kinematic/context", self.on_context,
                                      qos.PIPELINE)
         self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
-        self.parents = [int(humanoid.body_parentid[b]) for b in self.layout.body_ids]
+        index = {int(b): i for i, b in enumerate(self.layout.body_ids)}
+        # each body's parent among the published bodies (None for the root)
+        self.bone_parents = [index.get(int(humanoid.body_parentid[b]))
+                             for b in self.layout.body_ids]
         self.get_logger().info(f"physics_policy_node in mode {self.params.mode}"
                                + (f" ({self.checkpoint})" if self.checkpoint else ""))
 
@@ -225,13 +228,10 @@ class PhysicsPolicyNode(Node):
         bones.pose.orientation.w = 1.0
         bones.scale.x = 0.02
         bones.color = ColorRGBA(r=0.2, g=0.6, b=0.9, a=1.0)
-        index = {int(b): i for i, b in enumerate(self.layout.body_ids)}
-        for i, p in enumerate(pos):
-            joints.points.append(convert.arrays_to_pose(p, [1, 0, 0, 0]).position)
-            parent = index.get(self.parents[i])
-            if parent is not None:
-                bones.points.append(convert.arrays_to_pose(pos[parent], [1, 0, 0, 0]).position)
-                bones.points.append(convert.arrays_to_pose(p, [1, 0, 0, 0]).position)
+        points = [Point(x=x, y=y, z=z) for x, y, z in np.asarray(pos, float).tolist()]
+        joints.points = points
+        bones.points = [q for i, parent in enumerate(self.bone_parents) if parent is not None
+                        for q in (points[parent], points[i])]
         return MarkerArray(markers=[joints, bones])
 
 

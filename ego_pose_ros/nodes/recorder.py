@@ -93,6 +93,7 @@ class Recorder(Node):
             self.create_subscription(cls, topic, lambda m, t=topic, mt=msgtype:
                                      self.on_message(t, mt, m), self._qos_for(topic))
             self.subscribed[topic] = msgtype
+            self.writer.prepare(msgtype)  # not while the first messages arrive
             self.get_logger().info(f"recording {topic} ({msgtype})")
 
     def on_message(self, topic: str, msgtype: str, msg) -> None:

@@ -322,6 +322,11 @@ class RecordingWriter:
             raise RecordingError(f"{self.path}: writing {msgtype} on {topic} failed: "
                                  f"{exc}") from exc
 
+    def prepare(self, msgtype: str) -> None:
+        """Generate rosbags' serializer for ``msgtype`` now (it is otherwise generated when
+        the first message of the type is written, a few ms per type)."""
+        _typestore().get_msgdef(msgtype)
+
     def write_message(self, topic: str, msgtype: str, message, stamp_ns: int) -> None:
         """Write a rosbags message object (of ``msgtype``, e.g. 'sensor_msgs/msg/Image')."""
         self._write(topic, msgtype, message, _check_stamp(stamp_ns))
