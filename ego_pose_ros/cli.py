@@ -237,6 +237,32 @@ def _finetune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dynamics.finetune import FinetuneConfig
+    from ego_pose_ros.evaluation.benchmark import BenchmarkConfig, checks, evaluate_benchmark
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        ft_config = (FinetuneConfig.from_yaml(args.finetune_config) if args.finetune_config
+                     else FinetuneConfig())
+        if args.finetune_minutes is not None:
+            ft_config = dataclasses.replace(ft_config, max_minutes=args.finetune_minutes)
+        config = BenchmarkConfig(split=args.split, takes=args.takes,
+                                 ablation_takes=args.ablation_takes, finetune=ft_config,
+                                 finetune_enabled=not args.no_finetune)
+        command = "ego_pose " + " ".join(args.argv)
+        result = evaluate_benchmark(args.data, args.out, config, args.policy, args.egopose,
+                                    args.kinematic, command=command,
+                                    log=(lambda *_: None) if args.quiet else print)
+    except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(Path(args.out) / "RESULTS.md")
+    print("\n".join(checks(result)))
+    return 0
+
+
 def _evaluate_kinematic(args: argparse.Namespace) -> int:
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
     from ego_pose_ros.kinematic.evaluate import evaluate_kinematic, format_table, summary_json
@@ -367,6 +393,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_evaluate_policy)
 
     p = verbs.add_parser(
+        "evaluate", help="the benchmark tables: PoseReg, EgoPose, ours, ours fine-tuned",
+        description="Run PoseReg, EgoPose, ours and ours fine-tuned on each take of a split "
+                    "as they run online, and write OUT/results.json and OUT/RESULTS.md: the "
+                    "single- and cross-subject tables, the ablation, and E_mpjpe, foot "
+                    "skating, penetration, interaction success and fall resets. Fine-tuned "
+                    "checkpoints and per-take numbers are kept in OUT: a rerun resumes.")
+    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
+    p.add_argument("--split", default="test", choices=("train", "test", "all"))
+    p.add_argument("--out", required=True, help="folder for results.json and RESULTS.md")
+    p.add_argument("--takes", type=int, help="only the first K takes of the split")
+    p.add_argument("--policy", help="our policy (default: the shipped one)")
+    p.add_argument("--egopose", help="the EgoPose policy (default: the shipped one)")
+    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
+    p.add_argument("--finetune-config", help="YAML of FinetuneConfig fields")
+    p.add_argument("--finetune-minutes", type=float,
+                   help="wall-clock budget of each fine-tuning run (default: the config's)")
+    p.add_argument("--ablation-takes", type=int, default=1,
+                   help="fine-tuning ablation on the first N takes of each action (default 1)")
+    p.add_argument("--no-finetune", action="store_true",
+                   help="skip fine-tuning (no ours_finetuned row, no ablation)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_evaluate)
+
+    p = verbs.add_parser(
         "finetune", help="fine-tune the policy on one recording against its VIO trajectory",
         description="Test-time fine-tuning (no ground truth): PPO from the pretrained policy "
                     "with the VIO head rewards, the kinematic and action regularisers and the "
@@ -433,7 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     # Off-screen rendering needs EGL; it must be chosen before mujoco is first imported.
     os.environ.setdefault("MUJOCO_GL", "egl")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     return args.func(args)
 
 

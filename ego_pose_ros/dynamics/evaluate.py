@@ -79,18 +79,30 @@ def objects_at(described: list[SceneObject], estimates: dict[str, np.ndarray],
 
 
 def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.ndarray],
-             camera: tuple[np.ndarray, np.ndarray] | None = None):
+             camera: tuple[np.ndarray, np.ndarray] | None = None,
+             object_positions: dict[str, np.ndarray] | None = None):
     """(T, nq) simulated qpos of a take, and the number of fall resets. ``camera``: the VIO
-    camera positions (T, 3) and quaternions (T, 4) that place the resets."""
+    camera positions (T, 3) and quaternions (T, 4) that place the resets. A dict given as
+    ``object_positions`` receives each simulated object's (T, 3) positions (NaN before it is
+    in the simulation)."""
+    T = ref.num_frames
+    track = {} if object_positions is None else object_positions
+
+    def record(t: int) -> None:
+        for name, (p, _) in runner.sim.object_poses().items():
+            track.setdefault(name, np.full((T, 3), np.nan))[t] = p
+
     described = [SceneObject.from_description(d) for d in ref.objects]
     cam = (lambda t: (camera[0][t], camera[1][t])) if camera is not None else (lambda t: None)
     runner.fall_resets = 0
     runner.reset(ref.kin_qpos[0], objects_at(described, estimates, 0), camera=cam(0))
     out = [runner.sim.qpos()]
-    for t in range(1, ref.num_frames):
+    record(0)
+    for t in range(1, T):
         step = runner.step(ref.kin_qpos[t], ref.kin_joint_vel[t], ref.phi[t],
                            objects_at(described, estimates, t), camera=cam(t))
         out.append(step.qpos)
+        record(t)
     return np.array(out), runner.fall_resets
 
 

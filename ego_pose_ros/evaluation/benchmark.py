@@ -1,0 +1,341 @@
+"""`ego_pose evaluate`: PoseReg, EgoPose, ours and ours fine-tuned on a split, in one harness.
+
+Every method runs a take as it would online (dynamics/evaluate.py): the shipped regressor's
+kinematic pose from the take's flow, the objects where the marker estimator first puts them,
+falls reset to the kinematic pose. PoseReg is that kinematic pose itself; EgoPose and ours
+run their policy in the simulator; ours fine-tuned first fine-tunes ours on the take's own
+recording (sensors only: VIO and images, no ground truth; dynamics/finetune.py) and then runs
+the result. Each fine-tuned checkpoint and each take's numbers are kept under OUT, so an
+interrupted evaluation resumes where it stopped.
+
+Tables (OUT/RESULTS.md, every number also in OUT/results.json):
+- single-subject: the split's takes; cross-subject: those of them whose subject is held out
+  by the data set's ``cross_subject_split`` (see RESULTS.md for what the shipped models saw);
+- the ablation on the first ``ablation_takes`` takes of each interaction action: the action
+  (absolute PD target, EgoPose, vs residual, ours), no fine-tuning, and fine-tuning with
+  each reward subset;
+- E_mpjpe, foot skating, penetration, interaction success (evaluation/interaction.py) and
+  fall resets per method and action.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ego_pose_ros.dataset.reader import load_manifest, take_paths
+from ego_pose_ros.dynamics import finetune as ft
+from ego_pose_ros.dynamics.evaluate import object_estimates, run_take
+from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
+from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
+from ego_pose_ros.evaluation.bench import machine
+from ego_pose_ros.evaluation.interaction import interaction_success
+from ego_pose_ros.evaluation.metrics import evaluate_motion
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.scene.objects import SceneObject
+
+EGOPOSE_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("policy_egopose.pt")
+METHODS = ("poseReg", "egopose", "ours", "ours_finetuned")
+MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
+EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets")
+ROW_KEYS = MAIN_KEYS + EXTRA_KEYS
+ACTIONS = ("sit", "push", "avoid", "walk")
+INTERACTIONS = ("sit", "push", "avoid")
+# name -> (fine-tuning reward terms, adaptive lambda); None: not fine-tuned
+FINETUNE_VARIANTS = {
+    "head_only": (ft.HEAD_TERMS, False),
+    "head_kin": (ft.HEAD_TERMS + ("r_p_kin",), False),
+    "head_action": (ft.HEAD_TERMS + ("r_a",), False),
+    "head_both": (ft.FT_TERMS, False),
+    "full_lambda": (ft.FT_TERMS, True),
+}
+ABLATION_ROWS = (("pd_target", "absolute PD target (EgoPose), no fine-tuning"),
+                 ("residual", "residual on the kinematic pose (ours), no fine-tuning"),
+                 ("head_only", "fine-tuned: head terms only"),
+                 ("head_kin", "fine-tuned: head + kinematic regulariser"),
+                 ("head_action", "fine-tuned: head + action regulariser"),
+                 ("head_both", "fine-tuned: head + both regularisers"),
+                 ("full_lambda", "fine-tuned: full reward with lambda_t (ours fine-tuned)"))
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchmarkConfig:
+    split: str = "test"
+    takes: int | None = None
+    """Only the first K takes of the split."""
+    ablation_takes: int = 1
+    """Fine-tuning ablation on the first N takes of each interaction action."""
+    finetune: ft.FinetuneConfig = ft.FinetuneConfig()
+    finetune_enabled: bool = True
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def _row(model, layout, qpos, ref: TakeReference, objects, boxes, resets: int) -> dict:
+    m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
+    ok = interaction_success(ref.action, objects, qpos, ref.gt_qpos, boxes,
+                             ref.object_position)
+    return {**{k: float(m[k]) for k in ROW_KEYS if k in m},
+            "success": None if ok is None else float(ok), "fall_resets": float(resets)}
+
+
+def aggregate_rows(rows: list[tuple[str, dict]]) -> dict:
+    """Mean per action and overall; ``success`` over the takes that have one (else None)."""
+    groups: dict[str, list[dict]] = {}
+    for action, row in rows:
+        groups.setdefault(action, []).append(row)
+        groups.setdefault("overall", []).append(row)
+    out = {}
+    for action, group in groups.items():
+        agg = {}
+        for k in ROW_KEYS:
+            vals = [r[k] for r in group if r.get(k) is not None]
+            agg[k] = float(np.mean(vals)) if vals else None
+        out[action] = agg | {"takes": len(group)}
+    return out
+
+
+class Harness:
+    def __init__(self, data_dir: Path, out: Path, config: BenchmarkConfig,
+                 policy: str | Path | None, egopose: str | Path | None,
+                 kinematic: str | Path | None, log=print):
+        self.data_dir, self.out, self.config, self.log = Path(data_dir), Path(out), config, log
+        self.model = load_model()
+        self.layout = JointLayout.from_model(self.model)
+        self.policy = Path(policy or DEFAULT_CHECKPOINT)
+        self.egopose = Path(egopose or EGOPOSE_CHECKPOINT)
+        self.kinematic = kinematic
+        self.runners = {"egopose": PolicyRunner.from_checkpoint(self.egopose, self.layout),
+                        "ours": PolicyRunner.from_checkpoint(self.policy, self.layout)}
+        if self.runners["ours"].mean is None or self.runners["egopose"].mean is None:
+            raise ValueError("both policies must be trained checkpoints")
+
+    def finetuned(self, path: Path, variant: str) -> Path:
+        """The fine-tuned checkpoint of a take (made once, then reused)."""
+        target = self.out / "finetuned" / path.name / f"{variant}.pt"
+        if target.is_file():
+            return target
+        terms, lam = FINETUNE_VARIANTS[variant]
+        cfg = dataclasses.replace(self.config.finetune, terms=terms, adaptive_lambda=lam)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        t0 = time.monotonic()
+        ft.finetune(path, self.policy, target, cfg, self.kinematic, log=lambda *_: None)
+        self.log(f"  fine-tuned {path.name} ({variant}) in {time.monotonic() - t0:.0f} s")
+        return target
+
+    def take(self, path: Path, ref_path: Path, variants: tuple[str, ...]) -> dict:
+        """Every method's row on one take (cached under OUT/takes)."""
+        cache = self.out / "takes" / f"{path.name}.json"
+        if cache.is_file():
+            cached = json.loads(cache.read_text())
+            if set(variants) <= set(cached.get("ablation", {})):
+                return cached
+        ref = TakeReference.load(ref_path)
+        objects = [SceneObject.from_description(d) for d in ref.objects]
+        estimates = object_estimates(path, self.layout, self.data_dir / "cache" / "objects")
+        rows = {"poseReg": _row(self.model, self.layout, ref.kin_qpos, ref, objects, None, 0)}
+
+        def simulate(runner: PolicyRunner) -> dict:
+            boxes: dict = {}
+            qpos, resets = run_take(runner, ref, estimates, object_positions=boxes)
+            return _row(self.model, self.layout, qpos, ref, objects, boxes, resets)
+
+        for name, runner in self.runners.items():
+            rows[name] = simulate(runner)
+        ablation = {}
+        if self.config.finetune_enabled:
+            for variant in dict.fromkeys(("full_lambda", *variants)):
+                ckpt = self.finetuned(path, variant)
+                ablation[variant] = simulate(PolicyRunner.from_checkpoint(ckpt, self.layout))
+            rows["ours_finetuned"] = ablation["full_lambda"]
+        entry = {"id": ref.take_id, "action": ref.action, **rows,
+                 "ablation": {k: v for k, v in ablation.items() if k in variants}}
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomic(cache, json.dumps(entry, indent=1))
+        return entry
+
+
+def evaluate_benchmark(data_dir: str | Path, out: str | Path,
+                       config: BenchmarkConfig = BenchmarkConfig(),
+                       policy: str | Path | None = None, egopose: str | Path | None = None,
+                       kinematic: str | Path | None = None, command: str = "",
+                       log=print) -> dict:
+    data_dir, out = Path(data_dir), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.monotonic()
+    sel = None if config.split == "all" else config.split
+    paths = take_paths(data_dir, sel)
+    refs = reference_paths(data_dir, sel, kinematic)
+    if config.takes:
+        paths, refs = paths[:config.takes], refs[:config.takes]
+    if not paths:
+        raise ValueError(f"{data_dir}: no takes in split {config.split!r}")
+    manifest = {t["path"]: t for t in load_manifest(data_dir)["takes"]}
+    harness = Harness(data_dir, out, config, policy, egopose, kinematic, log)
+    per_action_seen: dict[str, int] = {}
+    entries = []
+    for k, (path, ref_path) in enumerate(zip(paths, refs)):
+        action = manifest[path.name]["action"]
+        n = per_action_seen.get(action, 0)
+        per_action_seen[action] = n + 1
+        variants = tuple(FINETUNE_VARIANTS) if (config.finetune_enabled and action in INTERACTIONS
+                                                and n < config.ablation_takes) else ()
+        log(f"[{k + 1}/{len(paths)}] {path.name} ({action})"
+            + (" with the fine-tuning ablation" if variants else ""))
+        entry = harness.take(path, ref_path, variants)
+        entry["cross_subject_split"] = manifest[path.name].get("cross_subject_split")
+        entry["subject"] = manifest[path.name].get("subject")
+        entries.append(entry)
+    methods = [m for m in METHODS if all(m in e for e in entries)]
+    result = {m: aggregate_rows([(e["action"], e[m]) for e in entries]) for m in methods}
+    held_out = [e for e in entries if e["cross_subject_split"] == "test"]
+    result["cross_subject"] = {m: aggregate_rows([(e["action"], e[m]) for e in held_out])
+                               for m in methods} if held_out else {}
+    ablated = [e for e in entries if e["ablation"]]
+    ablation = {}
+    if ablated:
+        sources = {"pd_target": lambda e: e["egopose"], "residual": lambda e: e["ours"]}
+        for name, _ in ABLATION_ROWS:
+            get = sources.get(name, lambda e, n=name: e["ablation"][n])
+            ablation[name] = aggregate_rows([(e["action"], get(e)) for e in ablated])
+    result["ablation"] = ablation
+    result["meta"] = {
+        "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "data": str(data_dir), "split": config.split, "takes": len(entries),
+        "ablation_takes": [e["id"] for e in ablated],
+        "cross_subject_takes": [e["id"] for e in held_out],
+        "finetune": {k: list(v) if isinstance(v, tuple) else v
+                     for k, v in dataclasses.asdict(config.finetune).items()}
+        if config.finetune_enabled else None,
+        "policy": str(harness.policy), "egopose": str(harness.egopose),
+        "machine": f"{machine()['cpu']}, {machine()['cores']} cores",
+        "wall_s": round(time.monotonic() - t_start, 1)}
+    result["per_take"] = entries
+    _write_atomic(out / "results.json", json.dumps(result, indent=1))
+    _write_atomic(out / "RESULTS.md", format_results(result))
+    return result
+
+
+# ----------------------------------------------------------------------------- tables
+
+def _fmt(v) -> str:
+    return "-" if v is None else f"{v:.3f}"
+
+
+def _main_table(block: dict, actions: list[str]) -> list[str]:
+    head = "| method | " + " | ".join(f"{a} {k}" for a in actions for k in MAIN_KEYS) + " |"
+    lines = [head, "|" + " --- |" * (1 + len(actions) * len(MAIN_KEYS))]
+    for m, rows in block.items():
+        lines.append(f"| {m} | " + " | ".join(_fmt(rows.get(a, {}).get(k)) for a in actions
+                                               for k in MAIN_KEYS) + " |")
+    return lines
+
+
+def _extra_table(block: dict, actions: list[str]) -> list[str]:
+    lines = ["| method | action | takes | " + " | ".join(EXTRA_KEYS) + " |",
+             "|" + " --- |" * (3 + len(EXTRA_KEYS))]
+    for m, rows in block.items():
+        for a in actions:
+            if a in rows:
+                r = rows[a]
+                lines.append(f"| {m} | {a} | {r['takes']} | "
+                             + " | ".join(_fmt(r[k]) for k in EXTRA_KEYS) + " |")
+    return lines
+
+
+def checks(result: dict) -> list[str]:
+    """What the tables are expected to show, each judged from the numbers."""
+    out = []
+    ours, others = result.get("ours"), [m for m in ("poseReg", "egopose") if m in result]
+    if not ours:
+        return out
+    actions = [a for a in INTERACTIONS if a in ours]
+    for k in ("E_root", "E_vel", "A_accel"):
+        bad = [f"{a} (ours {ours[a][k]:.3f}, {m} {result[m][a][k]:.3f})" for a in actions
+               for m in others if ours[a][k] >= result[m][a][k]]
+        out.append(f"- ours below PoseReg and EgoPose on {k} for every action: "
+                   + ("yes" if not bad else "no: " + "; ".join(bad)))
+    if "poseReg" in result:
+        bad = [f"{a} ({ours[a]['E_joint']:.3f} vs {result['poseReg'][a]['E_joint']:.3f})"
+               for a in actions if ours[a]["E_joint"] > 1.1 * result["poseReg"][a]["E_joint"]]
+        out.append("- ours within 10% of PoseReg on E_joint: "
+                   + ("yes" if not bad else "no: " + "; ".join(bad)))
+    if "ours_finetuned" in result:
+        f = result["ours_finetuned"]
+        bad = [f"{a} ({f[a]['E_root']:.3f} vs {ours[a]['E_root']:.3f})"
+               for a in [*actions, "overall"] if f[a]["E_root"] >= ours[a]["E_root"]]
+        out.append("- fine-tuning lowers E_root: " + ("yes" if not bad else "no: "
+                                                        + "; ".join(bad)))
+    s = [ours[a]["success"] for a in actions if ours[a]["success"] is not None]
+    if s:
+        rate = float(np.mean([ours[a]["success"] for a in actions
+                              if ours[a]["success"] is not None]))
+        out.append(f"- interaction success of ours at least 90%: "
+                   f"{'yes' if min(s) >= 0.9 else 'no'} (per action "
+                   + ", ".join(f"{a} {_fmt(ours[a]['success'])}" for a in actions)
+                   + f"; mean {rate:.2f})")
+    return out
+
+
+def format_results(result: dict) -> str:
+    meta = result["meta"]
+    methods = [m for m in METHODS if m in result]
+    single = {m: result[m] for m in methods}
+    actions = [a for a in (*ACTIONS, "overall") if a in result[methods[0]]]
+    lines = ["# Benchmark results", "",
+             f"Generated by `{meta['command'] or 'ego_pose evaluate'}` on {meta['date']} "
+             f"({meta['machine']}; {meta['wall_s']} s). Do not edit: rerun the command.", "",
+             f"Data: `{meta['data']}`, split `{meta['split']}`, {meta['takes']} takes. "
+             "Units: E_root (Frobenius norm of the root transform error), E_joint (rad), "
+             "E_vel (rad/s), A_accel (rad/s^2, mean over elements), E_mpjpe (mm), foot "
+             "skating (mm/frame in contact), penetration (mm below the floor), success "
+             "(fraction of takes), fall_resets (mean resets per take).", "",
+             "## Single-subject", "", *_main_table(single, actions), ""]
+    cross = result.get("cross_subject") or {}
+    lines += ["## Cross-subject", ""]
+    if cross:
+        c_actions = [a for a in (*ACTIONS, "overall") if a in cross[methods[0]]]
+        lines += [f"Takes of the held-out subjects ({len(meta['cross_subject_takes'])}: "
+                  f"{', '.join(meta['cross_subject_takes'])}). The shipped regressor and "
+                  "policies were trained on the `split` train set, which holds other takes "
+                  "of these subjects: these takes are unseen, their subjects are not.", "",
+                  *_main_table(cross, c_actions), ""]
+    else:
+        lines += ["No take of a held-out subject in this selection.", ""]
+    lines += ["## Ablation", ""]
+    if result.get("ablation"):
+        ab = result["ablation"]
+        a_actions = [a for a in (*INTERACTIONS, "overall") if a in ab["residual"]]
+        lines += [f"On {', '.join(meta['ablation_takes'])}.", "",
+                  "| variant | " + " | ".join(f"{a} {k}" for a in a_actions
+                                             for k in ("E_root", "E_joint", "success")) + " |",
+                  "|" + " --- |" * (1 + 3 * len(a_actions))]
+        for name, label in ABLATION_ROWS:
+            rows = ab[name]
+            lines.append(f"| {label} | " + " | ".join(_fmt(rows[a][k]) for a in a_actions
+                                                      for k in ("E_root", "E_joint",
+                                                                "success")) + " |")
+        lines.append("")
+    else:
+        lines += ["Not run (no fine-tuning, or no interaction take in the selection).", ""]
+    lines += ["## Physical plausibility, interaction and falls", "",
+              *_extra_table(single, actions), "", "## What the tables show", "",
+              *checks(result), ""]
+    if meta.get("finetune"):
+        f = meta["finetune"]
+        lines += [f"Fine-tuning: {f['max_minutes']} min per run at most, {f['workers']} "
+                  f"workers, {f['samples_per_iter']} samples per iteration, seed {f['seed']}."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,67 @@
+"""`ego_pose evaluate`: every method on the sample takes, results.json, RESULTS.md, resume."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ego_pose_ros.dynamics.finetune import FinetuneConfig
+from ego_pose_ros.evaluation import benchmark as B
+
+TINY = FinetuneConfig(workers=1, samples_per_iter=256, iterations=1, epochs=1, minibatch=128,
+                      value_warmup_iters=0)
+
+
+@pytest.fixture(scope="module")
+def evaluated(sample_data, sample_refs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "out"
+    config = B.BenchmarkConfig(split="all", takes=2, ablation_takes=1, finetune=TINY)
+    return out, B.evaluate_benchmark(sample_data, out, config, command="test",
+                                     log=lambda *_: None)
+
+
+def test_every_method_and_table_has_its_numbers(evaluated):
+    out, result = evaluated
+    on_disk = json.loads((out / "results.json").read_text())
+    assert set(B.METHODS) | {"ablation", "cross_subject", "meta"} <= set(on_disk)
+    for method in B.METHODS:
+        rows = on_disk[method]
+        assert set(rows) == {"sit", "push", "overall"}  # the first two sample takes
+        for row in rows.values():
+            assert set(B.ROW_KEYS) <= set(row)
+            assert all(row[k] is not None and row[k] >= 0 for k in B.MAIN_KEYS)
+            assert row["success"] in (0.0, 0.5, 1.0)
+    assert on_disk["poseReg"]["overall"]["fall_resets"] == 0.0
+    assert set(on_disk["ablation"]) == {name for name, _ in B.ABLATION_ROWS}
+    # the ablation's own rows are the methods' rows on the same takes
+    assert on_disk["ablation"]["residual"]["sit"] == on_disk["ours"]["sit"]
+    assert on_disk["ablation"]["full_lambda"]["push"] == on_disk["ours_finetuned"]["push"]
+    text = (out / "RESULTS.md").read_text()
+    assert text.startswith("# Benchmark results") and "`test`" in text
+    for heading in ("## Single-subject", "## Cross-subject", "## Ablation",
+                    "## What the tables show"):
+        assert heading in text
+    assert f"{result['ours']['sit']['E_root']:.3f}" in text
+
+
+def test_a_rerun_reuses_the_fine_tuned_checkpoints(evaluated, sample_data):
+    out, result = evaluated
+    ckpts = sorted((out / "finetuned").rglob("*.pt"))
+    assert len(ckpts) == 2 * len(B.FINETUNE_VARIANTS)
+    stamps = [p.stat().st_mtime_ns for p in ckpts]
+    again = B.evaluate_benchmark(sample_data, out, B.BenchmarkConfig(
+        split="all", takes=2, finetune=TINY), log=lambda *_: None)
+    assert [p.stat().st_mtime_ns for p in ckpts] == stamps
+    assert again["ours_finetuned"] == result["ours_finetuned"]
+
+
+def test_the_cli_names_a_bad_data_folder(tmp_path):
+    exe = Path(sys.executable).parent / "ego_pose"
+    run = subprocess.run([str(exe), "evaluate", "--data", str(tmp_path / "none"), "--out",
+                          str(tmp_path / "o"), "--no-finetune"], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 2 and "no manifest" in run.stderr

@@ -1,0 +1,49 @@
+"""Interaction success: seated on the chair, the box pushed, the obstacles untouched."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ego_pose_ros.evaluation import interaction as I
+from ego_pose_ros.scene.objects import make_chair, make_obstacle
+
+
+def test_sit_needs_the_pelvis_over_the_seat_where_the_truth_sits():
+    chair = make_chair(np.random.default_rng(0))
+    seat = chair.meta["seat_height"]
+    T = 40
+    standing = np.tile([1.5, 0.0, 0.95], (T, 1))
+    seated = standing.copy()
+    seated[20:] = [0.0, 0.0, seat + 0.12]  # sits down halfway through
+    assert I.sit_success(chair, seated, seated) is True
+    assert I.sit_success(chair, standing, seated) is False
+    hovering = seated.copy()
+    hovering[20:, 2] = seat + I.SEAT_CLEARANCE_M + 0.1
+    assert I.sit_success(chair, hovering, seated) is False
+    assert I.sit_success(chair, standing, standing) is None  # the truth never sits
+
+
+def test_push_counts_motion_along_the_true_direction():
+    T = 30
+    truth = np.zeros((T, 3))
+    truth[:, 0] = np.linspace(0, 0.5, T)
+    along, back = truth * 0.5, -truth
+    assert I.push_success(along, truth) is True  # 0.25 m along
+    assert I.push_success(back, truth) is False
+    assert I.push_success(None, truth) is False  # no physics, no push
+    assert I.push_success(truth, np.zeros((T, 3))) is None  # nothing was pushed
+
+
+def test_avoid_fails_on_a_pose_inside_an_obstacle(model, layout):
+    q = model.qpos0[:layout.nq].copy()
+    q[:2] = 0.0
+    obstacle = make_obstacle(np.random.default_rng(1), 0)
+    far, near = (dataclasses.replace(obstacle, position=np.array(p))
+                 for p in ([2.0, 2.0, 0.0], [0.0, 0.0, 0.0]))
+    poses = np.tile(q, (3, 1))
+    assert I.avoid_success([far], poses) is True
+    assert I.avoid_success([near], poses) is False
+    assert I.ObstacleContact([near], layout.nq).depth(q) > I.CONTACT_TOLERANCE_M
+    assert I.avoid_success([], poses) is None
