@@ -248,7 +248,8 @@ def _evaluate(args: argparse.Namespace) -> int:
                      else FinetuneConfig())
         if args.finetune_minutes is not None:
             ft_config = dataclasses.replace(ft_config, max_minutes=args.finetune_minutes)
-        config = BenchmarkConfig(split=args.split, takes=args.takes,
+        actions = tuple(a.strip() for a in args.actions.split(",")) if args.actions else None
+        config = BenchmarkConfig(split=args.split, takes=args.takes, actions=actions,
                                  ablation_takes=args.ablation_takes, finetune=ft_config,
                                  finetune_enabled=not args.no_finetune)
         command = "ego_pose " + " ".join(args.argv)
@@ -403,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="test", choices=("train", "test", "all"))
     p.add_argument("--out", required=True, help="folder for results.json and RESULTS.md")
     p.add_argument("--takes", type=int, help="only the first K takes of the split")
+    p.add_argument("--actions", help="only these actions, comma-separated (e.g. sit,push,avoid)")
     p.add_argument("--policy", help="our policy (default: the shipped one)")
     p.add_argument("--egopose", help="the EgoPose policy (default: the shipped one)")
     p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")

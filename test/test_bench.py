@@ -16,8 +16,13 @@ def test_physics_and_stages_report(tmp_path):
     for key in ("optical_flow", "regressor_step", "object_detection", "policy_step",
                 "message_conversion"):
         assert 0 < stages[key]["median_ms"] <= stages[key]["p95_ms"], key
+    pd = B.pd_control_step(frames=20)
+    assert set(pd) == {"450hz_python_pd", "450hz_servo", "150hz_python_pd", "150hz_servo"}
+    assert all(v["median_ms"] > 0 for v in pd.values())
     report = {"machine": B.machine(), "date": "today", "physics": physics, "stages": stages,
+              "pd_control_step": pd,
               "realtime_factor": None, "latency_p95_ms": None,
               "policy_step_ms": stages["policy_step"]["median_ms"], "ppo_samples_per_s": None}
     text = B.format_report(report)
     assert "per degree of freedom" in text and "policy_step_ms" in text and "NOT met" in text
+    assert "150hz_servo" in text

@@ -19,7 +19,8 @@ TINY = FinetuneConfig(workers=1, samples_per_iter=256, iterations=1, epochs=1, m
 @pytest.fixture(scope="module")
 def evaluated(sample_data, sample_refs, tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "out"
-    config = B.BenchmarkConfig(split="all", takes=2, ablation_takes=1, finetune=TINY)
+    config = B.BenchmarkConfig(split="all", actions=("sit", "push"), ablation_takes=1,
+                               finetune=TINY)
     return out, B.evaluate_benchmark(sample_data, out, config, command="test",
                                      log=lambda *_: None)
 
@@ -54,7 +55,7 @@ def test_a_rerun_reuses_the_fine_tuned_checkpoints(evaluated, sample_data):
     assert len(ckpts) == 2 * len(B.FINETUNE_VARIANTS)
     stamps = [p.stat().st_mtime_ns for p in ckpts]
     again = B.evaluate_benchmark(sample_data, out, B.BenchmarkConfig(
-        split="all", takes=2, finetune=TINY), log=lambda *_: None)
+        split="all", takes=2, finetune=TINY), log=lambda *_: None)  # the same two takes
     assert [p.stat().st_mtime_ns for p in ckpts] == stamps
     assert again["ours_finetuned"] == result["ours_finetuned"]
 
@@ -65,3 +66,8 @@ def test_the_cli_names_a_bad_data_folder(tmp_path):
                           str(tmp_path / "o"), "--no-finetune"], capture_output=True,
                          text=True, timeout=120)
     assert run.returncode == 2 and "no manifest" in run.stderr
+
+
+def test_an_unknown_action_is_named(sample_data, tmp_path):
+    with pytest.raises(ValueError, match="actions must be among"):
+        B.evaluate_benchmark(sample_data, tmp_path, B.BenchmarkConfig(actions=("dance",)))

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
+from ego_pose_ros.dynamics.env import kinematic_state
 from ego_pose_ros.dynamics.policy import PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
 from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
@@ -95,7 +96,10 @@ def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.n
     described = [SceneObject.from_description(d) for d in ref.objects]
     cam = (lambda t: (camera[0][t], camera[1][t])) if camera is not None else (lambda t: None)
     runner.fall_resets = 0
-    runner.reset(ref.kin_qpos[0], objects_at(described, estimates, 0), camera=cam(0))
+    # moving as the kinematic pose moves from frame 0 to 1, as training starts episodes
+    _, v0 = kinematic_state(runner.layout, ref.kin_qpos[min(1, T - 1)], ref.kin_qpos[0],
+                            ref.kin_joint_vel[0], 30.0)
+    runner.reset(ref.kin_qpos[0], objects_at(described, estimates, 0), v0, camera=cam(0))
     out = [runner.sim.qpos()]
     record(0)
     for t in range(1, T):

@@ -114,6 +114,37 @@ def physics(steps: int = 5000) -> dict:
             "per_dof_ratio": round(round(ours * sim.model.nv) / round(gym * gm.nv), 3)}
 
 
+def pd_control_step(frames: int | None = None) -> dict:
+    """Milliseconds per 30 Hz control step of PD tracking of the sit sample's true poses (no
+    objects): the Python PD law applied every substep vs MuJoCo's position servos (the same
+    law, tests/test_pd_equivalence.py), at 450 Hz x 15 substeps and 150 Hz x 5 (what the
+    policy uses): what those two changes bought."""
+    from ego_pose_ros.dataset.reader import read_take
+    from ego_pose_ros.dynamics.tracking import PDTracker
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.humanoid.model import load_model
+    from ego_pose_ros.scene.assemble import build_scene
+
+    layout = JointLayout.from_model(load_model())
+    take = read_take(samples_dir() / "take_0000", layout, images=False)
+    T = min(frames or take.num_frames, take.num_frames)
+    out = {}
+    for hz, substeps in ((450, 15), (150, 5)):
+        for servo in (False, True):
+            model, _ = build_scene([])
+            model.opt.timestep = 1.0 / hz
+            tracker = PDTracker(model, layout, substeps, servo=servo)
+            tracker.reset(take.qpos[0])
+            ms = []
+            for t in range(1, T):
+                target = layout.joint_angles(take.qpos[t])
+                t0 = time.perf_counter()
+                tracker.step(target)
+                ms.append((time.perf_counter() - t0) * 1000)
+            out[f"{hz}hz_{'servo' if servo else 'python_pd'}"] = _stats(np.asarray(ms))
+    return out
+
+
 def stages(policy: str | None = None) -> dict:
     """Each stage per frame over the sit sample's frames."""
     from ego_pose_ros.dataset.reader import read_take
@@ -175,14 +206,20 @@ def stages(policy: str | None = None) -> dict:
             "message_conversion": _stats(conv), "policy_fall_resets": runner.fall_resets}
 
 
-def graph(tmp: Path) -> dict:
+def graph(tmp: Path, fast_runs: int = 3) -> dict:
+    """The real-time factor is the median of ``fast_runs`` paced runs (one run varies by
+    +-15% on a 2-core machine); the frames are those of the slowest run."""
     from ego_pose_ros.evaluation.run import run
 
-    fast = run(samples_dir() / "take_0000", tmp / "fast", rate=0.0, render=False)
+    fasts = [run(samples_dir() / "take_0000", tmp / f"fast{k}", rate=0.0, render=False)
+             for k in range(fast_runs)]
+    factors = [f.get("realtime_factor") or 0.0 for f in fasts]
+    fast = fasts[int(np.argmin(factors))]
     live = run(samples_dir() / "take_0000", tmp / "live", rate=1.0, render=False)
-    return {"realtime_factor": fast.get("realtime_factor"),
+    return {"realtime_factor": round(float(np.median(factors)), 2),
+            "realtime_factor_runs": [round(f, 2) for f in factors],
             "fast_frames": f"{fast['frames_out']}/{fast['frames_in']}",
-            "fast_dropped_frames": fast["frames_in"] - fast["frames_out"],
+            "fast_dropped_frames": max(f["frames_in"] - f["frames_out"] for f in fasts),
             "latency_p50_ms": live["latency_ms_p50"], "latency_p95_ms": live["latency_ms_p95"],
             "live_frames": f"{live['frames_out']}/{live['frames_in']}"}
 
@@ -215,6 +252,7 @@ def bench(policy: str | None = None, with_graph: bool = True,
           with_training: bool = True) -> dict:
     result = {"machine": machine(), "date": time.strftime("%Y-%m-%d")}
     result["physics"] = physics()
+    result["pd_control_step"] = pd_control_step()
     result["stages"] = stages(policy)
     with tempfile.TemporaryDirectory() as tmp:
         if with_graph:
@@ -245,14 +283,18 @@ def format_report(r: dict) -> str:
               f"  gym       {p['gym_humanoid_steps_per_s']:>8} steps/s  nv "
               f"{p['gym_humanoid_nv']:>3}  {p['gym_dof_steps_per_s']:>9} dof-steps/s",
               f"  ratio     {p['steps_ratio']:.2f} per step, {p['per_dof_ratio']:.2f} per degree "
-              "of freedom", "", "stages per frame (ms)    median      p95"]
+              "of freedom", "", "PD tracking, per control step (ms)   median      p95"]
+    for k, v in r.get("pd_control_step", {}).items():
+        lines.append(f"  {k:34s} {v['median_ms']:7.3f}  {v['p95_ms']:7.3f}")
+    lines += ["", "stages per frame (ms)    median      p95"]
     for k, v in r["stages"].items():
         if isinstance(v, dict):
             lines.append(f"  {k:24s} {v['median_ms']:7.3f}  {v['p95_ms']:7.3f}")
     if "graph" in r:
         g = r["graph"]
         lines += ["", f"graph: {g['realtime_factor']}x real time as fast as it keeps up "
-                      f"({g['fast_frames']} frames); at 1x latency p50 {g['latency_p50_ms']} ms, "
+                      f"(median of {g['realtime_factor_runs']}; {g['fast_frames']} frames in "
+                      f"the slowest); at 1x latency p50 {g['latency_p50_ms']} ms, "
                       f"p95 {g['latency_p95_ms']} ms ({g['live_frames']} frames)"]
     if "training" in r:
         t = r["training"]

@@ -69,7 +69,9 @@ ABLATION_ROWS = (("pd_target", "absolute PD target (EgoPose), no fine-tuning"),
 class BenchmarkConfig:
     split: str = "test"
     takes: int | None = None
-    """Only the first K takes of the split."""
+    """Only the first K takes of the split (after the action filter)."""
+    actions: tuple[str, ...] | None = None
+    """Only takes of these actions (None: every action)."""
     ablation_takes: int = 1
     """Fine-tuning ablation on the first N takes of each interaction action."""
     finetune: ft.FinetuneConfig = ft.FinetuneConfig()
@@ -178,12 +180,20 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     t_start = time.monotonic()
     sel = None if config.split == "all" else config.split
     paths = take_paths(data_dir, sel)
-    refs = reference_paths(data_dir, sel, kinematic)
-    if config.takes:
-        paths, refs = paths[:config.takes], refs[:config.takes]
-    if not paths:
-        raise ValueError(f"{data_dir}: no takes in split {config.split!r}")
     manifest = {t["path"]: t for t in load_manifest(data_dir)["takes"]}
+    if config.actions:
+        unknown = set(config.actions) - set(ACTIONS)
+        if unknown:
+            raise ValueError(f"actions must be among {ACTIONS}, found {sorted(unknown)}")
+        paths = [p for p in paths if manifest[p.name]["action"] in config.actions]
+    if config.takes:
+        paths = paths[:config.takes]
+    if not paths:
+        raise ValueError(f"{data_dir}: no takes in split {config.split!r}"
+                         + (f" of the actions {config.actions}" if config.actions else ""))
+    refs = reference_paths(data_dir, sel, kinematic)
+    by_name = {Path(r).name.split(".")[0]: r for r in refs}
+    refs = [by_name[p.name] for p in paths]
     harness = Harness(data_dir, out, config, policy, egopose, kinematic, log)
     per_action_seen: dict[str, int] = {}
     entries = []
@@ -215,6 +225,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     result["meta"] = {
         "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "data": str(data_dir), "split": config.split, "takes": len(entries),
+        "actions": list(config.actions) if config.actions else None,
         "ablation_takes": [e["id"] for e in ablated],
         "cross_subject_takes": [e["id"] for e in held_out],
         "finetune": {k: list(v) if isinstance(v, tuple) else v
