@@ -47,6 +47,12 @@ def test_every_method_and_table_has_its_numbers(evaluated):
                     "## What the tables show"):
         assert heading in text
     assert f"{result['ours']['sit']['E_root']:.3f}" in text
+    # a video and a strip of each ablation take, linked from RESULTS.md
+    media = on_disk["meta"]["media"]
+    assert sorted(media) == ["media/take_0000_sit.jpg", "media/take_0000_sit.mp4",
+                             "media/take_0001_push.jpg", "media/take_0001_push.mp4"]
+    assert all((out / m).stat().st_size > 1000 for m in media)
+    assert "(media/take_0000_sit.jpg)" in text
 
 
 def test_a_rerun_reuses_the_fine_tuned_checkpoints(evaluated, sample_data):

@@ -76,6 +76,8 @@ class BenchmarkConfig:
     """Fine-tuning ablation on the first N takes of each interaction action."""
     finetune: ft.FinetuneConfig = ft.FinetuneConfig()
     finetune_enabled: bool = True
+    media: bool = True
+    """A side-by-side video and JPEG strip of each ablation take (OUT/media)."""
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -141,7 +143,8 @@ class Harness:
     def take(self, path: Path, ref_path: Path, variants: tuple[str, ...]) -> dict:
         """Every method's row on one take (cached under OUT/takes)."""
         cache = self.out / "takes" / f"{path.name}.json"
-        if cache.is_file():
+        poses = cache.with_suffix(".qpos.npz")
+        if cache.is_file() and poses.is_file():
             cached = json.loads(cache.read_text())
             if set(variants) <= set(cached.get("ablation", {})):
                 return cached
@@ -149,25 +152,46 @@ class Harness:
         objects = [SceneObject.from_description(d) for d in ref.objects]
         estimates = object_estimates(path, self.layout, self.data_dir / "cache" / "objects")
         rows = {"poseReg": _row(self.model, self.layout, ref.kin_qpos, ref, objects, None, 0)}
+        trajectories = {"ground_truth": ref.gt_qpos, "poseReg": ref.kin_qpos}
 
-        def simulate(runner: PolicyRunner) -> dict:
+        def simulate(runner: PolicyRunner, name: str) -> dict:
             boxes: dict = {}
             qpos, resets = run_take(runner, ref, estimates, object_positions=boxes)
+            trajectories[name] = qpos
             return _row(self.model, self.layout, qpos, ref, objects, boxes, resets)
 
         for name, runner in self.runners.items():
-            rows[name] = simulate(runner)
+            rows[name] = simulate(runner, name)
         ablation = {}
         if self.config.finetune_enabled:
             for variant in dict.fromkeys(("full_lambda", *variants)):
                 ckpt = self.finetuned(path, variant)
-                ablation[variant] = simulate(PolicyRunner.from_checkpoint(ckpt, self.layout))
+                runner = PolicyRunner.from_checkpoint(ckpt, self.layout)
+                ablation[variant] = simulate(runner, f"finetuned_{variant}")
             rows["ours_finetuned"] = ablation["full_lambda"]
+            trajectories["ours_finetuned"] = trajectories.pop("finetuned_full_lambda")
         entry = {"id": ref.take_id, "action": ref.action, **rows,
                  "ablation": {k: v for k, v in ablation.items() if k in variants}}
         cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = poses.with_name(poses.name + ".partial.npz")
+        np.savez_compressed(tmp, **trajectories)
+        os.replace(tmp, poses)
         _write_atomic(cache, json.dumps(entry, indent=1))
         return entry
+
+    def media(self, path: Path, ref_path: Path) -> tuple[Path, Path]:
+        """The take's side-by-side video and strip: the ground truth and every method."""
+        from ego_pose_ros.evaluation.strips import write_comparison
+
+        ref = TakeReference.load(ref_path)
+        with np.load(self.out / "takes" / f"{path.name}.qpos.npz") as z:
+            qpos = {k: z[k] for k in ("ground_truth", *METHODS) if k in z.files}
+        folder = self.out / "media"
+        folder.mkdir(parents=True, exist_ok=True)
+        video, strip = folder / f"{path.name}_{ref.action}.mp4", folder / f"{path.name}_{ref.action}.jpg"
+        write_comparison(video, strip, [SceneObject.from_description(d) for d in ref.objects],
+                         qpos, self.layout.nq)
+        return video, strip
 
 
 def evaluate_benchmark(data_dir: str | Path, out: str | Path,
@@ -196,11 +220,14 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     refs = [by_name[p.name] for p in paths]
     harness = Harness(data_dir, out, config, policy, egopose, kinematic, log)
     per_action_seen: dict[str, int] = {}
+    first_of_action: set[str] = set()
     entries = []
     for k, (path, ref_path) in enumerate(zip(paths, refs)):
         action = manifest[path.name]["action"]
         n = per_action_seen.get(action, 0)
         per_action_seen[action] = n + 1
+        if n == 0:
+            first_of_action.add(path.name)
         variants = tuple(FINETUNE_VARIANTS) if (config.finetune_enabled and action in INTERACTIONS
                                                 and n < config.ablation_takes) else ()
         log(f"[{k + 1}/{len(paths)}] {path.name} ({action})"
@@ -209,6 +236,12 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
         entry["cross_subject_split"] = manifest[path.name].get("cross_subject_split")
         entry["subject"] = manifest[path.name].get("subject")
         entries.append(entry)
+    media = []
+    if config.media:
+        for path, ref_path in zip(paths, refs):
+            if any(e["id"] == path.name and e["ablation"] for e in entries) or (
+                    not config.finetune_enabled and path.name in first_of_action):
+                media += [str(p.relative_to(out)) for p in harness.media(path, ref_path)]
     methods = [m for m in METHODS if all(m in e for e in entries)]
     result = {m: aggregate_rows([(e["action"], e[m]) for e in entries]) for m in methods}
     held_out = [e for e in entries if e["cross_subject_split"] == "test"]
@@ -227,7 +260,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
         "data": str(data_dir), "split": config.split, "takes": len(entries),
         "actions": list(config.actions) if config.actions else None,
         "ablation_takes": [e["id"] for e in ablated],
-        "cross_subject_takes": [e["id"] for e in held_out],
+        "cross_subject_takes": [e["id"] for e in held_out], "media": media,
         "finetune": {k: list(v) if isinstance(v, tuple) else v
                      for k, v in dataclasses.asdict(config.finetune).items()}
         if config.finetune_enabled else None,
@@ -342,6 +375,13 @@ def format_results(result: dict) -> str:
         lines.append("")
     else:
         lines += ["Not run (no fine-tuning, or no interaction take in the selection).", ""]
+    if meta.get("media"):
+        lines += ["## Videos and strips", "",
+                  "Ground truth and each method side by side (rendered in the true scene, "
+                  "objects where they stand at the first frame):", ""]
+        for m in meta["media"]:
+            lines.append(f"![{m}]({m})" if m.endswith(".jpg") else f"- video: [{m}]({m})")
+        lines.append("")
     lines += ["## Physical plausibility, interaction and falls", "",
               *_extra_table(single, actions), "", "## What the tables show", "",
               *checks(result), ""]

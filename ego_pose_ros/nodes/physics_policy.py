@@ -190,7 +190,10 @@ class PhysicsPolicyNode(Node):
         t0 = time.perf_counter()
         objects = self._placed_objects()
         if not self.started:
-            self.runner.reset(q_bar, objects)
+            # moving with the kinematic hinge velocities (the root's need a second frame)
+            qvel = np.zeros(self.layout.nv)
+            qvel[self.layout.joint_qvel] = joint_vel
+            self.runner.reset(q_bar, objects, qvel)
             self.started = True
             pos, quat = self.runner.sim.body_pos(), self.runner.sim.body_quat()
         else:
