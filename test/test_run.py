@@ -85,3 +85,8 @@ def test_as_fast_as_the_graph_keeps_up_drops_no_frame(tmp_path):
     assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
     assert summary["frames_out"] >= 0.95 * summary["frames_in"], summary
     assert summary["realtime_factor"] > 1.0  # faster than the recording, and paced
+    # the CPU each process spent on the playback (what `ego_pose bench` divides per frame)
+    cpu = summary["cpu_s"]
+    assert {"bag_player", "camera_vio_node", "kinematic_node", "object_pose_node",
+            "physics_policy_node", "recorder"} <= set(cpu)
+    assert all(0 < t < summary["wall_s"] * 2 for t in cpu.values()), cpu

@@ -206,6 +206,12 @@ def stages(policy: str | None = None) -> dict:
             "message_conversion": _stats(conv), "policy_fall_resets": runner.fall_resets}
 
 
+def _cpu_per_frame(run: dict) -> dict:
+    cpu = run.get("cpu_s") or {}
+    per = {n: round(t / max(run["frames_in"], 1) * 1000, 2) for n, t in sorted(cpu.items())}
+    return per | {"total": round(sum(per.values()), 2)} if per else {}
+
+
 def graph(tmp: Path, fast_runs: int = 3) -> dict:
     """The real-time factor is the median of ``fast_runs`` paced runs (one run varies by
     +-15% on a 2-core machine); the frames are those of the slowest run."""
@@ -220,6 +226,8 @@ def graph(tmp: Path, fast_runs: int = 3) -> dict:
             "realtime_factor_runs": [round(f, 2) for f in factors],
             "fast_frames": f"{fast['frames_out']}/{fast['frames_in']}",
             "fast_dropped_frames": max(f["frames_in"] - f["frames_out"] for f in fasts),
+            # CPU per frame of every process of the fastest run (its playback window)
+            "cpu_ms_per_frame": _cpu_per_frame(fasts[int(np.argmax(factors))]),
             "latency_p50_ms": live["latency_ms_p50"], "latency_p95_ms": live["latency_ms_p95"],
             "live_frames": f"{live['frames_out']}/{live['frames_in']}"}
 
@@ -296,6 +304,9 @@ def format_report(r: dict) -> str:
                       f"(median of {g['realtime_factor_runs']}; {g['fast_frames']} frames in "
                       f"the slowest); at 1x latency p50 {g['latency_p50_ms']} ms, "
                       f"p95 {g['latency_p95_ms']} ms ({g['live_frames']} frames)"]
+        if g.get("cpu_ms_per_frame"):
+            lines.append("  CPU per frame (ms) as fast as it keeps up: " + ", ".join(
+                f"{k} {v}" for k, v in g["cpu_ms_per_frame"].items()))
     if "training" in r:
         t = r["training"]
         lines += ["", "training: PPO "

@@ -81,6 +81,20 @@ class Graph:
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs = {}
 
+    def cpu_seconds(self, names: list[str] | None = None) -> dict[str, float]:
+        """CPU time (user + system, s) each running child has used so far (Linux /proc)."""
+        tick = os.sysconf("SC_CLK_TCK")
+        out = {}
+        for name, proc in self.procs.items():
+            if names is not None and name not in names:
+                continue
+            try:
+                fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except (OSError, IndexError):
+                continue  # gone, or not Linux
+            out[name] = (int(fields[11]) + int(fields[12])) / tick
+        return out
+
     def start(self, name: str, *params: str) -> subprocess.Popen:
         log = open(self.log_dir / f"{name}.log", "w")
         self.logs[name] = log
@@ -155,13 +169,16 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         inputs = [*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO]
         pace = ["-p", "pace_topic:=/ego/pose/joint_states", "-p",
                 f"max_in_flight:={in_flight}"] if rate == 0.0 else []
+        cpu_before = graph.cpu_seconds()  # start-up (imports, models) is not playback
         player = graph.start("bag_player", *pace, "-p", f"bag:={bag}", "-p", f"rate:={rate}",
                              "-p", "reliable_sensors:=true", "-p", "publish_clock:=false",
                              "-p", f"topics:={','.join(t for t in inputs if t in topics)}",
                              "-p", f"start_delay:={MATCH_DELAY_S}", "-p",
                              f"wait_for_subscribers:={images[0]},{rec.VIO}")
+        player_cpu = {}
         while player.poll() is None:
             watch.spin(0.05)
+            player_cpu = graph.cpu_seconds(["bag_player"]) or player_cpu  # until it exits
             if graph.dead():
                 break
         # let the last frames through the graph: until no estimate arrives for 1.5 s
@@ -172,6 +189,9 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
             if len(watch.outputs) != last:
                 last, idle_since = len(watch.outputs), time.monotonic()
         diagnostics = dict(watch.diagnostics)
+        cpu_after = {**player_cpu, **graph.cpu_seconds()}
+        # the player's start-up counts: it starts with the playback
+        cpu = {n: round(t - cpu_before.get(n, 0.0), 3) for n, t in cpu_after.items()}
     finally:
         codes = graph.stop_all()
         watch.close()
@@ -190,7 +210,7 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         realtime_factor = (out_stamps[-1] - out_stamps[0]) / 1e9 / max(wall_span, 1e-9)
     return {"codes": codes, "diagnostics": diagnostics, "wall_s": wall,
             "frames_out_live": len(watch.outputs), "latency_ms": latency,
-            "realtime_factor": realtime_factor}
+            "realtime_factor": realtime_factor, "cpu_s": cpu}
 
 
 def read_estimate(path: Path, layout) -> dict[int, np.ndarray]:
@@ -229,6 +249,8 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     result["frames_in"] = len(truth.image_stamps_ns)
     if run.get("realtime_factor"):
         result["realtime_factor"] = round(run["realtime_factor"], 2)
+    if run.get("cpu_s"):
+        result["cpu_s"] = run["cpu_s"]  # per process, from the playback's start to its end
     if not len(truth.gt_stamps_ns):
         return result  # no ground truth: nothing to score
     order = [truth.joint_names.index(n) for n in layout.joint_names]
