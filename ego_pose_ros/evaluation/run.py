@@ -178,7 +178,10 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         player_cpu = {}
         while player.poll() is None:
             watch.spin(0.05)
-            player_cpu = graph.cpu_seconds(["bag_player"]) or player_cpu  # until it exits
+            now = graph.cpu_seconds(["bag_player"])
+            if now and "bag_player" not in cpu_before and watch.outputs:
+                cpu_before.update(now)  # the player from its first frame, not its start-up
+            player_cpu = now or player_cpu  # until it exits
             if graph.dead():
                 break
         # let the last frames through the graph: until no estimate arrives for 1.5 s
@@ -190,7 +193,6 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
                 last, idle_since = len(watch.outputs), time.monotonic()
         diagnostics = dict(watch.diagnostics)
         cpu_after = {**player_cpu, **graph.cpu_seconds()}
-        # the player's start-up counts: it starts with the playback
         cpu = {n: round(t - cpu_before.get(n, 0.0), 3) for n, t in cpu_after.items()}
     finally:
         codes = graph.stop_all()
