@@ -26,15 +26,18 @@ def test_flow_and_head_pose_for_every_image_at_its_stamp():
     node, executor = listener.node, listener.executor
     flows, heads = {}, {}
     node.create_subscription(Image, "/ego/flow", lambda m: flows.setdefault(
-        convert.stamp_to_ns(m.header.stamp), convert.float_image_to_array(m)), qos.SENSOR)
+        convert.stamp_to_ns(m.header.stamp), convert.float_image_to_array(m)), qos.PIPELINE)
     node.create_subscription(PoseStamped, "/ego/head/pose", lambda m: heads.setdefault(
-        convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
-    cam = start("camera_vio_node", domain)
+        convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.PIPELINE)
+    # the replay link (as `ego_pose run` starts them): a best-effort one may drop frames on
+    # a loaded machine, which a clean-clone CI run saw (170 of 180)
+    cam = start("camera_vio_node", domain, "-p", "reliable_input:=true")
     player = None
     try:
         spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 20,
                    "camera_vio_node to advertise /ego/flow")
         player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=1.5",
+                       "-p", "reliable_sensors:=true",
                        "-p", "start_delay:=1.0", "-p",
                        "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
         spin_until(executor, lambda: player.poll() is not None, 60, "bag_player to finish")

@@ -37,12 +37,13 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
         convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.RELIABLE)
     node.create_subscription(Image, "/ego/kinematic/context", lambda m: contexts.setdefault(
         convert.stamp_to_ns(m.header.stamp), convert.float_image_to_array(m)), qos.RELIABLE)
-    procs = {"camera_vio_node": start("camera_vio_node", domain),
+    procs = {"camera_vio_node": start("camera_vio_node", domain, "-p", "reliable_input:=true"),
              "kinematic_node": start("kinematic_node", domain)}
     try:
         spin_until(executor, lambda: node.count_publishers("/ego/kinematic/root") > 0
                    and node.count_publishers("/ego/flow") > 0, 30, "the nodes to advertise")
         player = start("bag_player", domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=1.5",
+                       "-p", "reliable_sensors:=true",  # the replay link, as in ego_pose run
                        "-p", "start_delay:=1.0", "-p",
                        "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
         spin_until(executor, lambda: player.poll() is not None, 90, "bag_player to finish")
