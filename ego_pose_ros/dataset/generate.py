@@ -18,13 +18,13 @@ import hashlib
 import json
 import os
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ego_pose_ros.atomic import write_text_atomic
 from ego_pose_ros.dataset.takes import ACTIONS, FPS, TAKE_FRAMES, Take, TakeRejected  # noqa: F401
 
 CROSS_SUBJECT_TEST = ("02", "05", "06")
@@ -63,16 +63,7 @@ def stamp_ns(frame: int) -> int:
 
 
 def _write_json_atomic(path: Path, obj) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=1, sort_keys=True)
-            f.write("\n")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_text_atomic(path, json.dumps(obj, indent=1, sort_keys=True) + "\n")
 
 
 def _clip_digests(bvh_dir: Path) -> dict[str, str]:

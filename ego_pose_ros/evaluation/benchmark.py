@@ -23,12 +23,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ego_pose_ros.atomic import write_text_atomic
 from ego_pose_ros.dataset.reader import load_manifest, take_paths
 from ego_pose_ros.dynamics import finetune as ft
 from ego_pose_ros.dynamics.evaluate import object_estimates, run_take
@@ -78,14 +78,6 @@ class BenchmarkConfig:
     finetune_enabled: bool = True
     media: bool = True
     """A side-by-side video and JPEG strip of each ablation take (OUT/media)."""
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def _row(model, layout, qpos, ref: TakeReference, objects, boxes, resets: int) -> dict:
@@ -176,7 +168,7 @@ class Harness:
         tmp = poses.with_name(poses.name + ".partial.npz")
         np.savez_compressed(tmp, **trajectories)
         os.replace(tmp, poses)
-        _write_atomic(cache, json.dumps(entry, indent=1))
+        write_text_atomic(cache, json.dumps(entry, indent=1))
         return entry
 
     def media(self, path: Path, ref_path: Path) -> tuple[Path, Path]:
@@ -268,8 +260,8 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
         "machine": f"{machine()['cpu']}, {machine()['cores']} cores",
         "wall_s": round(time.monotonic() - t_start, 1)}
     result["per_take"] = entries
-    _write_atomic(out / "results.json", json.dumps(result, indent=1))
-    _write_atomic(out / "RESULTS.md", format_results(result))
+    write_text_atomic(out / "results.json", json.dumps(result, indent=1))
+    write_text_atomic(out / "RESULTS.md", format_results(result))
     return result
 
 

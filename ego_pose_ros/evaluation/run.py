@@ -19,12 +19,12 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from ego_pose_ros.atomic import write_text_atomic
 from ego_pose_ros.ros import recording as rec
 
 NODES = ("camera_vio_node", "kinematic_node", "object_pose_node", "physics_policy_node")
@@ -347,11 +347,7 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
     live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight)
     result = evaluate_run(bag, out, live)
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
-    fd, tmp = tempfile.mkstemp(dir=out, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(summary.get("metrics", summary), f, indent=1)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, out / "metrics.json")
+    write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))
     if render and "metrics" in result:
         render_comparison(out / "estimate.mp4", bag, result)
     return summary
