@@ -293,3 +293,46 @@ def test_gt_object_topic():
     with pytest.raises(ValueError, match="found 'a/b'"):
         gt_object_topic("a/b")
     assert rec.IMAGE == "/camera/image_raw"
+
+
+def test_fast_dds_bytes_are_written_as_they_came_and_read_back(tmp_path):
+    """A JointState without efforts, serialized by rclpy's middleware (the bytes a
+    subscriber takes off the wire), carries bytes past its end that rosbags alone refuses;
+    written as they came, it reads back, and so does a type without a header."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    js = JointState(name=["a", "b"], position=[0.5, -0.5])
+    js.header.stamp.sec, js.header.stamp.nanosec = 3, 250
+    raw = serialize_message(js)
+    with pytest.raises(Exception, match="size mismatch"):
+        rec._typestore().deserialize_cdr(raw, rec.JOINT_STATE_MSG)
+    assert rec.has_header(rec.JOINT_STATE_MSG)
+    assert not rec.has_header("visualization_msgs/msg/MarkerArray")
+    assert rec.cdr_header_stamp(raw) == 3 * 10**9 + 250
+    p = tmp_path / "take"
+    markers = serialize_message(MarkerArray(markers=[Marker(id=4)]))
+    with RecordingWriter(p) as w:
+        w.write_serialized(GT_JOINTS, rec.JOINT_STATE_MSG, raw, rec.cdr_header_stamp(raw))
+        w.write_serialized("/ego/pose/skeleton", "visualization_msgs/msg/MarkerArray",
+                           markers, 5)
+        with pytest.raises(ValueError, match="expected CDR bytes"):
+            w.write_serialized(GT_JOINTS, rec.JOINT_STATE_MSG, b"\x07\x07" + raw[2:], 6)
+    ((topic, stamp, value),) = list(iter_messages(p, [GT_JOINTS]))
+    assert (topic, stamp, value["names"]) == (GT_JOINTS, 3 * 10**9 + 250, ["a", "b"])
+    np.testing.assert_array_equal(value["position"], [0.5, -0.5])
+    with rec.open_reader(p) as reader:
+        (conn,) = [c for c in reader.connections if c.topic == "/ego/pose/skeleton"]
+        ((_, log_ns, data),) = list(reader.messages(connections=[conn]))
+    assert log_ns == 5 and rec.deserialize(data, conn.msgtype).markers[0].id == 4
+
+
+def test_more_than_padding_past_the_end_is_refused():
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    raw = serialize_message(JointState(name=["a"], position=[1.0]))
+    assert rec.deserialize(raw, rec.JOINT_STATE_MSG).name == ["a"]
+    with pytest.raises(Exception, match="bytes past its end, expected at most 16"):
+        rec.deserialize(raw + bytes(24), rec.JOINT_STATE_MSG)

@@ -3,8 +3,10 @@
 Topics are found on the graph as they appear (every ``discovery_period_s``) and matched
 against ``topics``: exact names, or prefixes ending in ``*``. Each subscription takes the
 QoS its publishers offer (reliable when they all are, else best effort; transient-local
-when they are). Messages are converted to rosbags' types and written with rosbags' own
-serializer, at their header stamp (receive time for messages without a header).
+when they are). Messages are taken and written as the CDR bytes they came in, as
+``ros2 bag record`` does (no deserialization in Python: the recorder's cost per message is
+rclpy's take and the mcap write), at their header stamp (receive time for messages without
+a header).
 
 The recording is written under ``<output>.partial`` and moved to ``output`` when the node
 stops: on SIGINT or SIGTERM (rclpy turns both into a shutdown) and when the graph around
@@ -28,10 +30,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from ego_pose_ros.ros import convert
-from ego_pose_ros.ros.bridge import to_rosbags
 from ego_pose_ros.ros.params import declare
-from ego_pose_ros.ros.recording import RecordingWriter
+from ego_pose_ros.ros.recording import RecordingWriter, cdr_header_stamp, has_header
 
 
 @dataclass(frozen=True)
@@ -90,18 +90,23 @@ class Recorder(Node):
                 self.get_logger().warning(f"cannot record {topic}: no Python type {msgtype}")
                 self.subscribed[topic] = msgtype
                 continue
-            self.create_subscription(cls, topic, lambda m, t=topic, mt=msgtype:
-                                     self.on_message(t, mt, m), self._qos_for(topic))
+            try:
+                stamped = has_header(msgtype)
+            except KeyError:
+                self.get_logger().warning(f"cannot record {topic}: {msgtype} is not in the "
+                                          f"ROS 2 Jazzy typestore")
+                self.subscribed[topic] = msgtype
+                continue
+            self.create_subscription(cls, topic, lambda raw, t=topic, mt=msgtype, h=stamped:
+                                     self.on_message(t, mt, raw, h), self._qos_for(topic),
+                                     raw=True)
             self.subscribed[topic] = msgtype
-            self.writer.prepare(msgtype)  # not while the first messages arrive
             self.get_logger().info(f"recording {topic} ({msgtype})")
 
-    def on_message(self, topic: str, msgtype: str, msg) -> None:
-        header = getattr(msg, "header", None)
-        stamp = (convert.stamp_to_ns(header.stamp) if header is not None
-                 else self.get_clock().now().nanoseconds)
+    def on_message(self, topic: str, msgtype: str, raw: bytes, stamped: bool) -> None:
         try:
-            self.writer.write_message(topic, msgtype, to_rosbags(msg), stamp)
+            stamp = cdr_header_stamp(raw) if stamped else self.get_clock().now().nanoseconds
+            self.writer.write_serialized(topic, msgtype, raw, stamp)
             self.counts[topic] = self.counts.get(topic, 0) + 1
         except (ValueError, KeyError, TypeError) as exc:
             self.errors += 1

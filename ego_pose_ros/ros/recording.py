@@ -300,6 +300,11 @@ class RecordingWriter:
 
     def _write(self, topic: str, msgtype: str, message, stamp_ns: int) -> None:
         """Serialize ``message`` and write it on ``topic`` with log time ``stamp_ns``."""
+        self._write_cdr(topic, msgtype, lambda: _typestore().serialize_cdr(message, msgtype),
+                        stamp_ns)
+
+    def _write_cdr(self, topic: str, msgtype: str, data, stamp_ns: int) -> None:
+        """Write the CDR bytes ``data()`` on ``topic`` with log time ``stamp_ns``."""
         from rosbags.rosbag2 import WriterError
 
         if self._state != "open":
@@ -316,16 +321,19 @@ class RecordingWriter:
             elif conn.msgtype != msgtype:
                 raise RecordingError(f"{self.path}: topic {topic} carries {conn.msgtype}; "
                                      f"cannot also write a {msgtype} on it")
-            data = _typestore().serialize_cdr(message, msgtype)
-            self._writer.write(conn, stamp_ns, data)
+            self._writer.write(conn, stamp_ns, data())
         except (WriterError, OSError) as exc:
             raise RecordingError(f"{self.path}: writing {msgtype} on {topic} failed: "
                                  f"{exc}") from exc
 
-    def prepare(self, msgtype: str) -> None:
-        """Generate rosbags' serializer for ``msgtype`` now (it is otherwise generated when
-        the first message of the type is written, a few ms per type)."""
-        _typestore().get_msgdef(msgtype)
+    def write_serialized(self, topic: str, msgtype: str, data: bytes, stamp_ns: int) -> None:
+        """Write a message as the CDR bytes it came in (as ``ros2 bag record`` does): no
+        deserialization, so any type of the Jazzy typestore can be written. The bytes are
+        only checked for a CDR encapsulation header."""
+        if len(data) < 4 or bytes(data[:2]) not in (b"\x00\x00", b"\x00\x01"):
+            raise ValueError(f"{topic}: expected CDR bytes (a 4-byte encapsulation header, "
+                             f"plain CDR), found {bytes(data[:4])!r} in {len(data)} bytes")
+        self._write_cdr(topic, msgtype, lambda: data, _check_stamp(stamp_ns))
 
     def write_message(self, topic: str, msgtype: str, message, stamp_ns: int) -> None:
         """Write a rosbags message object (of ``msgtype``, e.g. 'sensor_msgs/msg/Image')."""
@@ -545,13 +553,49 @@ def _decode(msgtype: str, msg, path: Path, topic: str, log_ns: int):
                          f"{', '.join(SUPPORTED_MSGTYPES)}")
 
 
-def _cdr_header_stamp(raw) -> int:
+def cdr_header_stamp(raw) -> int:
     """The header stamp of a CDR message whose first field is a std_msgs/Header."""
     little = bytes(raw[1:2]) == b"\x01"
     order = "little" if little else "big"
     sec = int.from_bytes(bytes(raw[4:8]), order, signed=True)
     nanosec = int.from_bytes(bytes(raw[8:12]), order)
     return sec * 10**9 + nanosec
+
+
+@lru_cache(maxsize=None)
+def has_header(msgtype: str) -> bool:
+    """Whether ``msgtype``'s first field is a std_msgs/Header (so :func:`cdr_header_stamp`
+    applies to its CDR bytes)."""
+    fields = _typestore().fielddefs[msgtype][1]
+    return bool(fields) and fields[0][0] == "header" \
+        and fields[0][1][1:] == ("std_msgs/msg/Header",)
+
+
+# Fast DDS sends a message that ends in empty sequences (a JointState without efforts) with
+# up to 12 bytes past its end (measured); rosbags' strict reader refuses more than 3.
+FAST_DDS_TRAILING_BYTES = 16
+
+
+def deserialize(raw, msgtype: str):
+    """rosbags' CDR deserializer, also accepting the few bytes past the end that Fast DDS
+    leaves in some messages (recordings of the bytes as they came off the wire carry them)."""
+    from rosbags.serde import SerdeError
+
+    store = _typestore()
+    try:
+        return store.deserialize_cdr(raw, msgtype)
+    except SerdeError as exc:
+        if "size mismatch" not in str(exc):
+            raise
+        msgdef = store.get_msgdef(msgtype)
+        func = msgdef.deserialize_cdr_le if bytes(raw[1:2]) == b"\x01" \
+            else msgdef.deserialize_cdr_be
+        message, pos = func(raw[4:], 0, msgdef.cls, store)
+        if len(raw) - 4 - pos > FAST_DDS_TRAILING_BYTES:
+            raise SerdeError(f"CDR message size mismatch for {msgtype!r}: "
+                             f"{len(raw) - 4 - pos} bytes past its end, expected at most "
+                             f"{FAST_DDS_TRAILING_BYTES}") from exc
+        return message
 
 
 def _iter_open(reader, path: Path, topics: Iterable[str] | None,
@@ -568,7 +612,6 @@ def _iter_open(reader, path: Path, topics: Iterable[str] | None,
                                  f"{', '.join(SUPPORTED_MSGTYPES)}")
     if not conns:
         return   # rosbags reads every connection when given none
-    store = _typestore()
     messages = reader.messages(connections=conns)
     while True:
         try:
@@ -579,8 +622,8 @@ def _iter_open(reader, path: Path, topics: Iterable[str] | None,
             raise _read_error(path, exc) from exc
         skip = not decode_images and conn.msgtype in (IMAGE_MSG, COMPRESSED_IMAGE_MSG)
         try:
-            msg = None if skip else store.deserialize_cdr(raw, conn.msgtype)
-            stamp = _cdr_header_stamp(raw) if skip else None
+            msg = None if skip else deserialize(raw, conn.msgtype)
+            stamp = cdr_header_stamp(raw) if skip else None
         except Exception as exc:
             raise RecordingError(f"{path}: a {conn.msgtype} on {conn.topic} at {log_ns} ns "
                                  f"cannot be deserialized ({type(exc).__name__}: {exc}); "
