@@ -72,12 +72,16 @@ class ValueNet(nn.Module):
 
 
 class NumpyMLP:
-    """The policy mean evaluated with numpy (the rollout workers' and the node's fast path)."""
+    """The policy mean evaluated with numpy (the rollout workers' and the node's fast path).
 
-    def __init__(self, state_dict: dict):
+    ``dtype``: float64 at test time (the node, evaluation, fine-tuning's prior), float32 in
+    the rollout workers, where it is the torch network's own precision and the matrix
+    products take half the time."""
+
+    def __init__(self, state_dict: dict, dtype=np.float64):
         keys = sorted({k.rsplit(".", 1)[0] for k in state_dict}, key=lambda k: int(k.split(".")[-1]))
-        self.layers = [(np.asarray(state_dict[f"{k}.weight"], np.float64).T,
-                        np.asarray(state_dict[f"{k}.bias"], np.float64)) for k in keys]
+        self.layers = [(np.ascontiguousarray(np.asarray(state_dict[f"{k}.weight"], dtype).T),
+                        np.asarray(state_dict[f"{k}.bias"], dtype)) for k in keys]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         for i, (w, b) in enumerate(self.layers):
@@ -93,8 +97,11 @@ class Normaliser:
     var: np.ndarray
     clip: float = 5.0
 
+    def __post_init__(self):
+        self._scale = np.sqrt(self.var + 1e-8)
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return np.clip((obs - self.mean) / np.sqrt(self.var + 1e-8), -self.clip, self.clip)
+        return np.clip((obs - self.mean) / self._scale, -self.clip, self.clip)
 
 
 def obs_layout_from(payload: dict) -> ObservationLayout:

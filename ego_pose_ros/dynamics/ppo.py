@@ -154,7 +154,9 @@ def _worker(conn, make_env, seed: int) -> None:
         if msg is None:
             break
         weights, mean, var, clip, log_std, n = msg
-        mlp, norm = pol.NumpyMLP(weights), pol.Normaliser(mean, var, clip)
+        # float32, the torch network's precision (NumpyMLP)
+        mlp = pol.NumpyMLP(weights, np.float32)
+        norm = pol.Normaliser(np.float32(mean), np.float32(var), clip)
         D, A = len(obs), env.action_space.shape[0]
         buf = {"obs": np.empty((n, D), np.float32), "next_obs": np.empty((n, D), np.float32),
                "act": np.empty((n, A), np.float32), "rew": np.empty(n),
@@ -162,7 +164,7 @@ def _worker(conn, make_env, seed: int) -> None:
         episodes = []
         t0 = time.perf_counter()
         for k in range(n):
-            mu = mlp(norm(obs.astype(float)))
+            mu = mlp(norm(obs)).astype(float)
             if observe is not None:
                 observe(mu)
             a = mu + np.exp(log_std) * rng.standard_normal(A)

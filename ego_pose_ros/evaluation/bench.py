@@ -24,6 +24,7 @@ import shutil
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -36,6 +37,14 @@ def samples_dir() -> Path:
     from ego_pose_ros.evaluation.run import default_bag
 
     return default_bag().parent
+
+
+def shipped_config(name: str) -> Path:
+    """A parameter file of config/ (in this checkout, or installed under share/)."""
+    for root in (Path(__file__).resolve().parents[2], Path(sys.prefix) / "share" / "ego_pose_ros"):
+        if (root / "config" / name).is_file():
+            return root / "config" / name
+    raise FileNotFoundError(f"no config/{name} in the checkout or the install")
 
 
 def _stats(ms: np.ndarray) -> dict:
@@ -241,8 +250,11 @@ def training(tmp: Path, iterations: int = 4) -> dict:
     shutil.copytree(samples_dir(), data)
     refs = reference_paths(data, None)
     out = {}
+    # the shipped policy's own settings (epochs, minibatch, update threads), fewer iterations
+    shipped = PPOConfig.from_yaml(shipped_config("train_policy.yaml"))
     for workers in (1, 2):
-        cfg = PPOConfig(workers=workers, iterations=iterations, checkpoint_every=1000)
+        cfg = replace(shipped, workers=workers, iterations=iterations, checkpoint_every=1000,
+                      max_minutes=60.0)
         hist = train_policy(refs, tmp / f"ppo{workers}.pt", cfg, log=lambda *_: None)["history"]
         later = hist[1:]  # the first iteration includes starting the workers
         out[f"ppo_{workers}_worker_rollout_samples_per_s"] = round(float(np.median(
