@@ -176,7 +176,8 @@ def _train_policy(args: argparse.Namespace) -> int:
         config = PPOConfig.from_yaml(args.config) if args.config else PPOConfig()
         if args.variant:
             config = dataclasses.replace(config, variant=args.variant)
-        refs = reference_paths(args.data, "train", args.kinematic, progress=not args.quiet)
+        refs = reference_paths(args.data, "train", args.kinematic, progress=not args.quiet,
+                               split_key=config.split_key)
         command = "ego_pose " + " ".join(sys.argv[1:]) if sys.argv[1:] else "train-policy"
         summary = train_policy(refs, args.out, config, resume=args.resume, meta={
             "command": command, "data": str(args.data), "train_takes": len(refs),
@@ -248,14 +249,18 @@ def _evaluate(args: argparse.Namespace) -> int:
                      else FinetuneConfig())
         if args.finetune_minutes is not None:
             ft_config = dataclasses.replace(ft_config, max_minutes=args.finetune_minutes)
+        if args.finetune_iterations is not None:
+            ft_config = dataclasses.replace(ft_config, iterations=args.finetune_iterations)
         actions = tuple(a.strip() for a in args.actions.split(",")) if args.actions else None
-        config = BenchmarkConfig(split=args.split, takes=args.takes, actions=actions,
+        config = BenchmarkConfig(split=args.split, split_key=args.split_key, takes=args.takes,
+                                 actions=actions,
                                  ablation_takes=args.ablation_takes, finetune=ft_config,
                                  finetune_enabled=not args.no_finetune)
         command = "ego_pose " + " ".join(args.argv)
         result = evaluate_benchmark(args.data, args.out, config, args.policy, args.egopose,
                                     args.kinematic, command=command,
-                                    log=(lambda *_: None) if args.quiet else print)
+                                    log=(lambda *_: None) if args.quiet else print,
+                                    cross_subject=args.cross_subject)
     except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -402,6 +407,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "checkpoints and per-take numbers are kept in OUT: a rerun resumes.")
     p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
     p.add_argument("--split", default="test", choices=("train", "test", "all"))
+    p.add_argument("--split-key", default="split", choices=("split", "cross_subject_split"),
+                   help="the manifest's split: takes at random (default) or held-out "
+                        "subjects (give models trained on that split's train set)")
+    p.add_argument("--cross-subject", metavar="RESULTS_JSON",
+                   help="a --split-key cross_subject_split run's results.json, shown as the "
+                        "cross-subject table")
     p.add_argument("--out", required=True, help="folder for results.json and RESULTS.md")
     p.add_argument("--takes", type=int, help="only the first K takes of the split")
     p.add_argument("--actions", help="only these actions, comma-separated (e.g. sit,push,avoid)")
@@ -411,6 +422,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--finetune-config", help="YAML of FinetuneConfig fields")
     p.add_argument("--finetune-minutes", type=float,
                    help="wall-clock budget of each fine-tuning run (default: the config's)")
+    p.add_argument("--finetune-iterations", type=int,
+                   help="PPO iterations of each fine-tuning run, within the minutes (a budget "
+                        "that other load on the machine does not change)")
     p.add_argument("--ablation-takes", type=int, default=1,
                    help="fine-tuning ablation on the first N takes of each action (default 1)")
     p.add_argument("--no-finetune", action="store_true",

@@ -77,3 +77,47 @@ def test_the_cli_names_a_bad_data_folder(tmp_path):
 def test_an_unknown_action_is_named(sample_data, tmp_path):
     with pytest.raises(ValueError, match="actions must be among"):
         B.evaluate_benchmark(sample_data, tmp_path, B.BenchmarkConfig(actions=("dance",)))
+
+
+def test_a_cross_subject_run_fills_the_cross_subject_table(evaluated, sample_data, sample_refs,
+                                                            tmp_path):
+    """take_0002's subject is held out by the samples' cross_subject_split: a cross-subject
+    run evaluates it alone, and a single-subject run shows that run's numbers as its
+    cross-subject table, saying which models they come from."""
+    out, _ = evaluated
+    quick = dict(finetune_enabled=False, media=False)
+    cross = B.evaluate_benchmark(sample_data, tmp_path / "cross", B.BenchmarkConfig(
+        split="test", split_key="cross_subject_split", **quick), command="cross run",
+        log=lambda *_: None)
+    assert [e["id"] for e in cross["per_take"]] == ["take_0002"]
+    assert set(cross["ours"]) == {"avoid", "overall"}
+    single = B.evaluate_benchmark(sample_data, tmp_path / "single", B.BenchmarkConfig(
+        split="all", actions=("sit",), **quick), command="single run", log=lambda *_: None,
+        cross_subject=tmp_path / "cross" / "results.json")
+    assert single["cross_subject"]["ours"] == cross["ours"]
+    assert single["meta"]["cross_subject_run"]["command"] == "cross run"
+    text = (tmp_path / "single" / "RESULTS.md").read_text()
+    # the shipped models were trained on `split`, whose train set holds subject 02's takes
+    assert "`cross run`" in text and "NOT a cross-subject result" in text
+    assert f"{cross['egopose']['avoid']['E_root']:.3f}" in text
+    # a single-subject run's results are not a cross-subject table
+    with pytest.raises(ValueError, match="expected the results.json of an `ego_pose evaluate "
+                                         "--split-key cross_subject_split` run"):
+        B.evaluate_benchmark(sample_data, tmp_path / "x", B.BenchmarkConfig(**quick),
+                             cross_subject=out / "results.json")
+
+
+def test_a_cross_subject_table_from_models_that_saw_the_subjects_says_so(evaluated):
+    out, result = evaluated
+    assert result["meta"]["models_trained_on"] == {"ours": "split", "egopose": "split",
+                                                   "kinematic": "split"}
+    run = {**result, "meta": {**result["meta"], "split_key": "cross_subject_split",
+                              "results": "x/results.json"}}
+    single = {**result, "meta": {**result["meta"], "cross_subject_run": run["meta"]},
+              "cross_subject": {m: result[m] for m in B.METHODS}}
+    text = B.format_results(single)
+    assert "NOT a cross-subject result" in text and "ours on `split`" in text
+    held_out = dict.fromkeys(("ours", "egopose", "kinematic"), "cross_subject_split")
+    run["meta"]["models_trained_on"] = held_out
+    text = B.format_results(single)
+    assert "never saw these subjects" in text and "NOT a cross-subject" not in text

@@ -154,3 +154,31 @@ def test_evaluate_kinematic_json_shape(tiny_checkpoint):
             assert set(row) == keys and all(np.isfinite(v) for v in row.values())
     # the reference follows VIO: its root error stays small; the untrained model drifts
     assert result["reference"]["overall"]["E_root"] < 1.0
+
+
+def test_the_cross_subject_split_trains_without_the_held_out_subject(tiny_checkpoint, tmp_path,
+                                                                    layout):
+    """A run on cross_subject_split trains on the takes of the subjects it does not hold out
+    and tests on the others, and cannot resume a run of the other split."""
+    from ego_pose_ros.dataset.reader import load_manifest
+    from ego_pose_ros.dataset.generate import CROSS_SUBJECT_TEST
+    from ego_pose_ros.kinematic.train import load_split
+
+    data, out, _ = tiny_checkpoint
+    takes = load_manifest(data)["takes"]
+    held = sorted(t["id"] for t in takes if t["subject"] in CROSS_SUBJECT_TEST)
+    assert held and len(held) < len(takes)  # the small data set has both kinds
+    test = load_split(data, layout, "test", split_key="cross_subject_split")
+    train_ = load_split(data, layout, "train", split_key="cross_subject_split")
+    assert test.ids == held and sorted(train_.ids + test.ids) == sorted(t["id"] for t in takes)
+    cross = TrainConfig(**{**TINY.__dict__, "max_steps": 2, "split_key": "cross_subject_split"})
+    train(data, tmp_path / "cross.pt", cross, progress=False)
+    meta = ckpt.load(tmp_path / "cross.pt")["data"]
+    assert (meta["split_key"], meta["train_takes"], meta["test_takes"]) == (
+        "cross_subject_split", len(takes) - len(held), len(held))
+    import shutil
+    shutil.copy(out, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="trained on the 'split' split; cannot resume"):
+        train(data, tmp_path / "other.pt", cross, resume=True, progress=False)
+    with pytest.raises(ValueError, match="split_key must be one of"):
+        TrainConfig(split_key="subject")

@@ -106,3 +106,27 @@ def test_checkpoint_round_trip_and_clear_errors(sample_refs, layout, tmp_path):
     with pytest.raises(ValueError, match="cannot resume"):
         train_policy(sample_refs[:1], out, PPOConfig(**{**cfg.__dict__, "variant": "egopose"}),
                      resume=True, log=lambda *_: None)
+
+
+def test_policy_training_can_leave_the_held_out_subjects_out(sample_data, sample_refs):
+    from ego_pose_ros.dynamics.reference import reference_paths
+
+    refs = reference_paths(sample_data, "train", split_key="cross_subject_split")
+    assert [p.stem for p in refs] == ["take_0000", "take_0001"]  # take_0002's subject: test
+    assert PPOConfig(split_key="cross_subject_split").split_key == "cross_subject_split"
+    with pytest.raises(ValueError, match="split_key must be one of"):
+        PPOConfig(split_key="subjects")
+
+
+def test_the_cross_subject_configs_hold_the_subjects_out():
+    from pathlib import Path
+
+    from ego_pose_ros.kinematic.train import TrainConfig
+
+    config = Path(__file__).resolve().parents[1] / "config"
+    for name, variant in (("train_policy_cross_subject.yaml", "ours"),
+                          ("train_policy_egopose_cross_subject.yaml", "egopose")):
+        cfg = PPOConfig.from_yaml(config / name)
+        assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
+    kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
+    assert kin.split_key == "cross_subject_split"

@@ -84,6 +84,16 @@ class PPOConfig:
     checkpoint_every: int = 10
     threads: int = 2
     """torch CPU threads of the main process."""
+    split_key: str = "split"
+    """The manifest's split whose train takes `ego_pose train-policy` trains on: ``split`` or
+    ``cross_subject_split`` (the held-out subjects are never seen)."""
+
+    def __post_init__(self):
+        from ego_pose_ros.dataset.reader import SPLIT_KEYS
+
+        if self.split_key not in SPLIT_KEYS:
+            raise ValueError(f"split_key must be one of {sorted(SPLIT_KEYS)}, found "
+                             f"{self.split_key!r}")
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "PPOConfig":

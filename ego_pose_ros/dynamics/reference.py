@@ -129,9 +129,9 @@ def checkpoint_digest(path: str | Path) -> str:
 
 
 def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Path | None = None,
-                    progress: bool = False) -> list[Path]:
-    """The cached reference of every take of a split ("train", "test" or None for all),
-    computed where missing."""
+                    progress: bool = False, split_key: str = "split") -> list[Path]:
+    """The cached reference of every take of a split ("train", "test" or None for all, of the
+    manifest's ``split_key``), computed where missing."""
     from tqdm import tqdm
 
     from ego_pose_ros.humanoid.model import load_model
@@ -141,9 +141,9 @@ def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Pa
     data_dir = Path(data_dir)
     kinematic = Path(kinematic or DEFAULT_CHECKPOINT)
     cache = data_dir / "cache" / "policy" / checkpoint_digest(kinematic)
-    takes = take_paths(data_dir, split)
+    takes = take_paths(data_dir, split, split_key)
     if not takes:
-        raise ValueError(f"{data_dir}: no takes in split {split or 'all'!r}")
+        raise ValueError(f"{data_dir}: no takes in split {split or 'all'!r} ({split_key})")
     out, model, layout, estimator = [], None, None, None
     for path in tqdm(takes, unit="take", desc="references", disable=not progress):
         target = cache / f"{path.name}.npz"

@@ -9,8 +9,12 @@ the result. Each fine-tuned checkpoint and each take's numbers are kept under OU
 interrupted evaluation resumes where it stopped.
 
 Tables (OUT/RESULTS.md, every number also in OUT/results.json):
-- single-subject: the split's takes; cross-subject: those of them whose subject is held out
-  by the data set's ``cross_subject_split`` (see RESULTS.md for what the shipped models saw);
+- single-subject: the split's takes (``split_key`` "split": every subject is in both train
+  and test); cross-subject: with ``split_key`` "cross_subject_split", the held-out subjects'
+  takes, for models trained on that split's train set (``split_key`` in their training
+  configs). A single-subject run can take a cross-subject run's results.json
+  (``cross_subject``) for its cross-subject table; without one, that table is the subset of
+  its takes whose subjects are held out, and says what the models saw;
 - the ablation on the first ``ablation_takes`` takes of each interaction action: the action
   (absolute PD target, EgoPose, vs residual, ours), no fine-tuning, and fine-tuning with
   each reward subset;
@@ -68,6 +72,8 @@ ABLATION_ROWS = (("pd_target", "absolute PD target (EgoPose), no fine-tuning"),
 @dataclasses.dataclass(frozen=True)
 class BenchmarkConfig:
     split: str = "test"
+    split_key: str = "split"
+    """The manifest's split that ``split`` selects from: "split" or "cross_subject_split"."""
     takes: int | None = None
     """Only the first K takes of the split (after the action filter)."""
     actions: tuple[str, ...] | None = None
@@ -190,12 +196,15 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                        config: BenchmarkConfig = BenchmarkConfig(),
                        policy: str | Path | None = None, egopose: str | Path | None = None,
                        kinematic: str | Path | None = None, command: str = "",
-                       log=print) -> dict:
+                       log=print, cross_subject: str | Path | None = None) -> dict:
+    """``cross_subject``: the results.json of a cross-subject run (``split_key``
+    "cross_subject_split", its own models), shown as this run's cross-subject table."""
     data_dir, out = Path(data_dir), Path(out)
+    cross_run = _cross_subject_run(cross_subject) if cross_subject else None
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
     sel = None if config.split == "all" else config.split
-    paths = take_paths(data_dir, sel)
+    paths = take_paths(data_dir, sel, config.split_key)
     manifest = {t["path"]: t for t in load_manifest(data_dir)["takes"]}
     if config.actions:
         unknown = set(config.actions) - set(ACTIONS)
@@ -207,7 +216,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     if not paths:
         raise ValueError(f"{data_dir}: no takes in split {config.split!r}"
                          + (f" of the actions {config.actions}" if config.actions else ""))
-    refs = reference_paths(data_dir, sel, kinematic)
+    refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key)
     by_name = {Path(r).name.split(".")[0]: r for r in refs}
     refs = [by_name[p.name] for p in paths]
     harness = Harness(data_dir, out, config, policy, egopose, kinematic, log)
@@ -237,8 +246,13 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     methods = [m for m in METHODS if all(m in e for e in entries)]
     result = {m: aggregate_rows([(e["action"], e[m]) for e in entries]) for m in methods}
     held_out = [e for e in entries if e["cross_subject_split"] == "test"]
-    result["cross_subject"] = {m: aggregate_rows([(e["action"], e[m]) for e in held_out])
-                               for m in methods} if held_out else {}
+    if cross_run is not None:
+        result["cross_subject"] = {m: cross_run[m] for m in METHODS if m in cross_run}
+    elif config.split_key == "cross_subject_split":
+        result["cross_subject"] = {m: result[m] for m in methods}
+    else:
+        result["cross_subject"] = {m: aggregate_rows([(e["action"], e[m]) for e in held_out])
+                                   for m in methods} if held_out else {}
     ablated = [e for e in entries if e["ablation"]]
     ablation = {}
     if ablated:
@@ -249,20 +263,52 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     result["ablation"] = ablation
     result["meta"] = {
         "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        "data": str(data_dir), "split": config.split, "takes": len(entries),
+        "data": str(data_dir), "split": config.split, "split_key": config.split_key,
+        "takes": len(entries),
         "actions": list(config.actions) if config.actions else None,
         "ablation_takes": [e["id"] for e in ablated],
         "cross_subject_takes": [e["id"] for e in held_out], "media": media,
+        "cross_subject_run": cross_run["meta"] | {"results": str(cross_subject)}
+        if cross_run is not None else None,
         "finetune": {k: list(v) if isinstance(v, tuple) else v
                      for k, v in dataclasses.asdict(config.finetune).items()}
         if config.finetune_enabled else None,
         "policy": str(harness.policy), "egopose": str(harness.egopose),
+        "kinematic": str(kinematic) if kinematic else None,
+        "models_trained_on": trained_on(harness.policy, harness.egopose, kinematic),
         "machine": f"{machine()['cpu']}, {machine()['cores']} cores",
         "wall_s": round(time.monotonic() - t_start, 1)}
     result["per_take"] = entries
     write_text_atomic(out / "results.json", json.dumps(result, indent=1))
     write_text_atomic(out / "RESULTS.md", format_results(result))
     return result
+
+
+def trained_on(policy: Path, egopose: Path, kinematic: str | Path | None) -> dict:
+    """The manifest split each model's training set came from, read from its checkpoint
+    (checkpoints from before the split was recorded were trained on ``split``)."""
+    from ego_pose_ros.dynamics import policy as pol
+    from ego_pose_ros.kinematic import checkpoint as kin_ckpt
+    from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT as KINEMATIC
+
+    out = {name: pol.load(path).get("config", {}).get("split_key", "split")
+           for name, path in (("ours", policy), ("egopose", egopose))}
+    data = kin_ckpt.load(Path(kinematic or KINEMATIC)).get("data", {})
+    return out | {"kinematic": data.get("split_key", "split")}
+
+
+def _cross_subject_run(path: str | Path) -> dict:
+    """A cross-subject run's results.json, checked to be one."""
+    path = Path(path)
+    try:
+        run = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: cannot read a results.json ({exc})") from exc
+    key = run.get("meta", {}).get("split_key") if isinstance(run, dict) else None
+    if key != "cross_subject_split" or "ours" not in run:
+        raise ValueError(f"{path}: expected the results.json of an `ego_pose evaluate "
+                         f"--split-key cross_subject_split` run, found split_key {key!r}")
+    return run
 
 
 # ----------------------------------------------------------------------------- tables
@@ -326,6 +372,19 @@ def checks(result: dict) -> list[str]:
     return out
 
 
+def _seen_text(trained: dict | None) -> str:
+    """Whether the models behind a cross-subject table saw its subjects, from their
+    checkpoints (``models_trained_on``)."""
+    seen = {m: k for m, k in (trained or {}).items() if k != "cross_subject_split"}
+    if trained and not seen:
+        return ("Each model was trained on the `cross_subject_split` train set (its checkpoint "
+                "says so) and never saw these subjects.")
+    return ("NOT a cross-subject result: the models were trained on a split whose train set "
+            "holds other takes of these subjects (" + ", ".join(
+                f"{m} on `{k}`" for m, k in sorted(seen.items())) + "); these takes are "
+            "unseen, their subjects are not.")
+
+
 def format_results(result: dict) -> str:
     meta = result["meta"]
     methods = [m for m in METHODS if m in result]
@@ -342,12 +401,25 @@ def format_results(result: dict) -> str:
              "## Single-subject", "", *_main_table(single, actions), ""]
     cross = result.get("cross_subject") or {}
     lines += ["## Cross-subject", ""]
-    if cross:
+    run = meta.get("cross_subject_run")
+    if cross and run:
+        c_methods = [m for m in METHODS if m in cross]
+        c_actions = [a for a in (*ACTIONS, "overall") if a in cross[c_methods[0]]]
+        lines += [f"From `{run['command'] or 'ego_pose evaluate'}` ({run['date']}, "
+                  f"{run['takes']} takes of the held-out subjects; its results: "
+                  f"`{run['results']}`), with the regressor "
+                  f"`{run.get('kinematic') or 'shipped'}`, ours `{run['policy']}` and EgoPose "
+                  f"`{run['egopose']}`. " + _seen_text(run.get("models_trained_on")), "",
+                  *_main_table(cross, c_actions), ""]
+    elif cross and meta.get("split_key") == "cross_subject_split":
+        lines += ["This run's takes are those of the held-out subjects (`cross_subject_split`), "
+                  "so the tables above are its cross-subject tables. "
+                  + _seen_text(meta.get("models_trained_on")), ""]
+    elif cross:
         c_actions = [a for a in (*ACTIONS, "overall") if a in cross[methods[0]]]
         lines += [f"Takes of the held-out subjects ({len(meta['cross_subject_takes'])}: "
-                  f"{', '.join(meta['cross_subject_takes'])}). The shipped regressor and "
-                  "policies were trained on the `split` train set, which holds other takes "
-                  "of these subjects: these takes are unseen, their subjects are not.", "",
+                  f"{', '.join(meta['cross_subject_takes'])}), with this run's models. "
+                  + _seen_text(meta.get("models_trained_on")), "",
                   *_main_table(cross, c_actions), ""]
     else:
         lines += ["No take of a held-out subject in this selection.", ""]
@@ -379,6 +451,7 @@ def format_results(result: dict) -> str:
               *checks(result), ""]
     if meta.get("finetune"):
         f = meta["finetune"]
-        lines += [f"Fine-tuning: {f['max_minutes']} min per run at most, {f['workers']} "
-                  f"workers, {f['samples_per_iter']} samples per iteration, seed {f['seed']}."]
+        lines += [f"Fine-tuning: {f['iterations']} PPO iterations or {f['max_minutes']} min per "
+                  f"run, whichever comes first, {f['workers']} workers, "
+                  f"{f['samples_per_iter']} samples per iteration, seed {f['seed']}."]
     return "\n".join(lines) + "\n"

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from ego_pose_ros.configfile import from_yaml
-from ego_pose_ros.dataset.reader import load_manifest, read_take, take_paths
+from ego_pose_ros.dataset.reader import SPLIT_KEYS, load_manifest, read_take, take_paths
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.kinematic import checkpoint as ckpt
@@ -52,6 +52,14 @@ class TrainConfig:
     """Steps between checkpoints."""
     threads: int = 2
     """torch CPU threads."""
+    split_key: str = "split"
+    """The manifest's split that defines train and test: ``split`` (takes drawn at random,
+    every subject in both) or ``cross_subject_split`` (the held-out subjects are test)."""
+
+    def __post_init__(self):
+        if self.split_key not in SPLIT_KEYS:
+            raise ValueError(f"split_key must be one of {sorted(SPLIT_KEYS)}, found "
+                             f"{self.split_key!r}")
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "TrainConfig":
@@ -67,10 +75,11 @@ class Split:
     ids: list[str]
 
 
-def load_split(data_dir: Path, layout: JointLayout, split: str, fps: float = 30.0) -> Split:
+def load_split(data_dir: Path, layout: JointLayout, split: str, fps: float = 30.0,
+               split_key: str = "split") -> Split:
     cache = data_dir / "cache" / "flow"
     out = Split([], [], [], [], [])
-    for path in take_paths(data_dir, split):
+    for path in take_paths(data_dir, split, split_key):
         take = read_take(path, layout, images=False)
         flow = cached_flow(path, cache)
         if len(flow) != take.num_frames:
@@ -81,7 +90,7 @@ def load_split(data_dir: Path, layout: JointLayout, split: str, fps: float = 30.
         out.actions.append(take.action)
         out.ids.append(take.take_id)
     if not out.ids:
-        raise ValueError(f"{data_dir}: no {split} takes in the manifest")
+        raise ValueError(f"{data_dir}: no {split} takes in the manifest ({split_key})")
     return out
 
 
@@ -150,10 +159,12 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     torch.set_num_threads(config.threads)
     layout = JointLayout.from_model(load_model())
     manifest = load_manifest(data_dir)
-    train_split = load_split(data_dir, layout, "train")
-    held_out = bool(take_paths(data_dir, "test"))
+    key = config.split_key
+    train_split = load_split(data_dir, layout, "train", split_key=key)
+    held_out = bool(take_paths(data_dir, "test", key))
     # a data set too small to have test takes: the curve then shows the training takes
-    test_split = load_split(data_dir, layout, "test") if held_out else train_split
+    test_split = load_split(data_dir, layout, "test", split_key=key) if held_out \
+        else train_split
     flow_scale, z_mean, z_std = normalisation(train_split)
     sl = StateLayout(layout.num_joints)
     shape = tuple(train_split.flows[0].shape[1:])
@@ -166,6 +177,10 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     rng = np.random.default_rng(config.seed)
     if resume and out.exists():
         payload = ckpt.load(out, layout.joint_names)
+        was = payload.get("train_config", {}).get("split_key", "split")
+        if was != key:
+            raise ValueError(f"{out} was trained on the {was!r} split; cannot resume it on "
+                             f"{key!r}")
         net.load_state_dict(payload["state_dict"])
         opt.load_state_dict(payload["optimizer"])
         step, elapsed = payload["step"], payload["elapsed_s"]
@@ -189,7 +204,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
             "curves": curves,
             "data": {"dir": str(data_dir), "parameters_seed": manifest["parameters"]["seed"],
                      "takes": manifest["parameters"]["takes"],
-                     "train_takes": len(train_split.ids),
+                     "split_key": key, "train_takes": len(train_split.ids),
                      "test_takes": len(test_split.ids) if held_out else 0,
                      "train_frames": int(sum(len(s) for s in train_split.states))},
             "versions": {"torch": str(torch.__version__), "python": platform.python_version()},
