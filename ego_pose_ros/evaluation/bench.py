@@ -250,11 +250,12 @@ def training(tmp: Path, iterations: int = 4) -> dict:
     shutil.copytree(samples_dir(), data)
     refs = reference_paths(data, None)
     out = {}
-    # the shipped policy's own settings (epochs, minibatch, update threads), fewer iterations
+    # the shipped policy's own settings (epochs, minibatch), fewer iterations; the update
+    # uses every core (the shipped run gave it one, as EgoPose trained beside it)
     shipped = PPOConfig.from_yaml(shipped_config("train_policy.yaml"))
     for workers in (1, 2):
         cfg = replace(shipped, workers=workers, iterations=iterations, checkpoint_every=1000,
-                      max_minutes=60.0)
+                      max_minutes=60.0, threads=os.cpu_count() or 1)
         hist = train_policy(refs, tmp / f"ppo{workers}.pt", cfg, log=lambda *_: None)["history"]
         later = hist[1:]  # the first iteration includes starting the workers
         out[f"ppo_{workers}_worker_rollout_samples_per_s"] = round(float(np.median(
