@@ -303,8 +303,9 @@ class RecordingWriter:
         self._write_cdr(topic, msgtype, lambda: _typestore().serialize_cdr(message, msgtype),
                         stamp_ns)
 
-    def _write_cdr(self, topic: str, msgtype: str, data, stamp_ns: int) -> None:
-        """Write the CDR bytes ``data()`` on ``topic`` with log time ``stamp_ns``."""
+    def _write_cdr(self, topic: str, msgtype: str, serialize, stamp_ns: int) -> None:
+        """Write the CDR bytes that ``serialize()`` returns on ``topic`` with log time
+        ``stamp_ns`` (called once the topic and its connection are checked)."""
         from rosbags.rosbag2 import WriterError
 
         if self._state != "open":
@@ -321,7 +322,7 @@ class RecordingWriter:
             elif conn.msgtype != msgtype:
                 raise RecordingError(f"{self.path}: topic {topic} carries {conn.msgtype}; "
                                      f"cannot also write a {msgtype} on it")
-            self._writer.write(conn, stamp_ns, data())
+            self._writer.write(conn, stamp_ns, serialize())
         except (WriterError, OSError) as exc:
             raise RecordingError(f"{self.path}: writing {msgtype} on {topic} failed: "
                                  f"{exc}") from exc
