@@ -98,11 +98,17 @@ def read_take(path: str | Path, layout: JointLayout, images: bool = True) -> Tak
                     r.gt_head_position, r.gt_head_quat_wxyz, objects, synthetic)
 
 
+def check_split_key(split_key: str) -> str:
+    """``split_key`` if it names one of the manifest's splits, else a ValueError."""
+    if split_key not in SPLIT_KEYS:
+        raise ValueError(f"split_key must be one of {sorted(SPLIT_KEYS)}, found {split_key!r}")
+    return split_key
+
+
 def take_paths(data_dir: str | Path, split: str | None = None,
                split_key: str = "split") -> list[Path]:
     """Recordings of a split ("train", "test", or None for all), in take order."""
-    if split_key not in SPLIT_KEYS:
-        raise ValueError(f"split_key must be one of {sorted(SPLIT_KEYS)}, found {split_key!r}")
+    check_split_key(split_key)
     manifest = load_manifest(data_dir)
     out = []
     for take in manifest["takes"]:

@@ -89,11 +89,9 @@ class PPOConfig:
     ``cross_subject_split`` (the held-out subjects are never seen)."""
 
     def __post_init__(self):
-        from ego_pose_ros.dataset.reader import SPLIT_KEYS
+        from ego_pose_ros.dataset.reader import check_split_key
 
-        if self.split_key not in SPLIT_KEYS:
-            raise ValueError(f"split_key must be one of {sorted(SPLIT_KEYS)}, found "
-                             f"{self.split_key!r}")
+        check_split_key(self.split_key)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "PPOConfig":

@@ -41,10 +41,12 @@ def samples_dir() -> Path:
 
 def shipped_config(name: str) -> Path:
     """A parameter file of config/ (in this checkout, or installed under share/)."""
-    for root in (Path(__file__).resolve().parents[2], Path(sys.prefix) / "share" / "ego_pose_ros"):
-        if (root / "config" / name).is_file():
-            return root / "config" / name
-    raise FileNotFoundError(f"no config/{name} in the checkout or the install")
+    from ego_pose_ros.evaluation.run import shipped
+
+    path = shipped(Path("config") / name)
+    if path is None or not path.is_file():
+        raise FileNotFoundError(f"no config/{name} in the checkout or the install")
+    return path
 
 
 def _stats(ms: np.ndarray) -> dict:

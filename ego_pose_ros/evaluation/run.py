@@ -31,12 +31,21 @@ NODES = ("camera_vio_node", "kinematic_node", "object_pose_node", "physics_polic
 SAMPLE = Path("bags") / "samples" / "take_0000"
 
 
+def shipped(relative: str | Path) -> Path | None:
+    """A shipped file or folder (``bags/...``, ``config/...``): in this checkout, or installed
+    under share/ego_pose_ros/; None when neither has it."""
+    for root in (Path(__file__).resolve().parents[2], Path(sys.prefix) / "share" / "ego_pose_ros"):
+        if (root / relative).exists():
+            return root / relative
+    return None
+
+
 def default_bag() -> Path:
     """The shipped sample: in this checkout, or installed under share/ego_pose_ros/."""
-    for root in (Path(__file__).resolve().parents[2], Path(sys.prefix) / "share" / "ego_pose_ros"):
-        if (root / SAMPLE).is_dir():
-            return root / SAMPLE
-    raise RunError(f"no shipped sample found ({SAMPLE} in the checkout or the install)")
+    path = shipped(SAMPLE)
+    if path is None or not path.is_dir():
+        raise RunError(f"no shipped sample found ({SAMPLE} in the checkout or the install)")
+    return path
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
 # The graph is up when every subscription exists; each publisher then still has to match
 # its subscribers before the first message, which under load takes up to about a second.

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from ego_pose_ros.configfile import from_yaml
-from ego_pose_ros.dataset.reader import SPLIT_KEYS, load_manifest, read_take, take_paths
+from ego_pose_ros.dataset.reader import check_split_key, load_manifest, read_take, take_paths
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.kinematic import checkpoint as ckpt
@@ -57,9 +57,7 @@ class TrainConfig:
     every subject in both) or ``cross_subject_split`` (the held-out subjects are test)."""
 
     def __post_init__(self):
-        if self.split_key not in SPLIT_KEYS:
-            raise ValueError(f"split_key must be one of {sorted(SPLIT_KEYS)}, found "
-                             f"{self.split_key!r}")
+        check_split_key(self.split_key)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "TrainConfig":
