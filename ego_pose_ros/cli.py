@@ -275,7 +275,8 @@ def _evaluate_kinematic(args: argparse.Namespace) -> int:
     from ego_pose_ros.ros.recording import RecordingError
 
     try:
-        result = evaluate_kinematic(args.data, args.ckpt, args.split, progress=not args.json)
+        result = evaluate_kinematic(args.data, args.ckpt, args.split, progress=not args.json,
+                                    split_key=args.split_key)
     except (ValueError, RecordingError, CheckpointError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -455,6 +456,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
     p.add_argument("--ckpt", help="checkpoint (default: the shipped one)")
     p.add_argument("--split", default="test", choices=("train", "test", "all"))
+    p.add_argument("--split-key", default="split", choices=("split", "cross_subject_split"),
+                   help="the manifest's split: takes at random (default) or held-out subjects")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_evaluate_kinematic)
 

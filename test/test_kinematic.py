@@ -182,3 +182,9 @@ def test_the_cross_subject_split_trains_without_the_held_out_subject(tiny_checkp
         train(data, tmp_path / "other.pt", cross, resume=True, progress=False)
     with pytest.raises(ValueError, match="split_key must be one of"):
         TrainConfig(split_key="subject")
+    # evaluate-kinematic scores the held-out subjects' takes, and only them
+    from ego_pose_ros.kinematic.evaluate import evaluate_kinematic
+    result = evaluate_kinematic(data, tmp_path / "cross.pt", "test",
+                                split_key="cross_subject_split")
+    assert sorted(t["id"] for t in result["takes"]) == held
+    assert result["split_key"] == "cross_subject_split"

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
 from ego_pose_ros.dynamics.env import kinematic_state
 from ego_pose_ros.dynamics.policy import PolicyRunner
@@ -57,10 +58,7 @@ def object_estimates(path: Path, layout: JointLayout, cache_dir: Path) -> dict[s
     K = np.asarray(take.camera["K"], float).reshape(3, 3)
     out = marker_tracks(take.info.get("objects", []), (im for _, im in iter_images(path)), K,
                         take.vio_position, take.vio_quat_wxyz)
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".partial.npz")
-    np.savez(tmp, **out)
-    tmp.replace(target)
+    save_arrays_atomic(target, out)
     return out
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import TakeData, read_take, take_paths
 from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -55,10 +56,7 @@ class TakeReference:
             arrays[f"objquat__{name}"] = self.object_quat[name]
         meta = json.dumps({"take_id": self.take_id, "action": self.action,
                            "objects": self.objects})
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".partial.npz")
-        np.savez_compressed(tmp, meta=np.array(meta), **arrays)
-        tmp.replace(path)
+        save_arrays_atomic(path, {"meta": np.array(meta), **arrays}, compressed=True)
 
     @classmethod
     def load(cls, path: Path) -> "TakeReference":

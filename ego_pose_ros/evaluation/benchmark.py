@@ -26,13 +26,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ego_pose_ros.atomic import write_text_atomic
+from ego_pose_ros.atomic import save_arrays_atomic, write_text_atomic
 from ego_pose_ros.dataset.reader import load_manifest, take_paths
 from ego_pose_ros.dynamics import finetune as ft
 from ego_pose_ros.dynamics.evaluate import object_estimates, run_take
@@ -170,10 +169,7 @@ class Harness:
             trajectories["ours_finetuned"] = trajectories.pop("finetuned_full_lambda")
         entry = {"id": ref.take_id, "action": ref.action, **rows,
                  "ablation": {k: v for k, v in ablation.items() if k in variants}}
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = poses.with_name(poses.name + ".partial.npz")
-        np.savez_compressed(tmp, **trajectories)
-        os.replace(tmp, poses)
+        save_arrays_atomic(poses, trajectories, compressed=True)
         write_text_atomic(cache, json.dumps(entry, indent=1))
         return entry
 

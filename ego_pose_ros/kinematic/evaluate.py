@@ -67,7 +67,8 @@ class MeanPoseReference:
 
 
 def evaluate_kinematic(data_dir: str | Path, checkpoint: str | Path | None = None,
-                       split: str = "test", progress: bool = False) -> dict:
+                       split: str = "test", progress: bool = False,
+                       split_key: str = "split") -> dict:
     from tqdm import tqdm
 
     data_dir = Path(data_dir)
@@ -75,9 +76,9 @@ def evaluate_kinematic(data_dir: str | Path, checkpoint: str | Path | None = Non
     layout = JointLayout.from_model(model)
     estimator = KinematicEstimator.from_checkpoint(checkpoint, layout)
     reference = MeanPoseReference(model, layout, estimator)
-    paths = take_paths(data_dir, None if split == "all" else split)
+    paths = take_paths(data_dir, None if split == "all" else split, split_key)
     if not paths:
-        raise ValueError(f"{data_dir}: no takes in split {split!r}")
+        raise ValueError(f"{data_dir}: no takes in split {split!r} ({split_key})")
     rows_model, rows_ref, per_take = [], [], []
     for path in tqdm(paths, unit="take", disable=not progress):
         take = read_take(path, layout, images=False)
@@ -92,11 +93,12 @@ def evaluate_kinematic(data_dir: str | Path, checkpoint: str | Path | None = Non
         per_take.append({"id": take.take_id, "action": take.action,
                          "model": rows_model[-1][1], "reference": rows_ref[-1][1]})
     return {"model": aggregate(rows_model), "reference": aggregate(rows_ref),
-            "split": split, "takes": per_take}
+            "split": split, "split_key": split_key, "takes": per_take}
 
 
 def format_table(result: dict) -> str:
-    lines = [f"split {result['split']}: {result['model']['overall']['takes']} takes",
+    lines = [f"split {result['split']} ({result.get('split_key', 'split')}): "
+             f"{result['model']['overall']['takes']} takes",
              f"{'action':8s} {'method':10s} " + " ".join(f"{k:>9s}" for k in TABLE_KEYS)]
     actions = [a for a in ("sit", "push", "avoid", "walk", "overall") if a in result["model"]]
     for action in actions:

@@ -12,6 +12,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ego_pose_ros.atomic import save_arrays_atomic
+
 GRID_CELL = 4
 DIS_PRESET = cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST
 
@@ -66,8 +68,5 @@ def cached_flow(recording: str | Path, cache_dir: str | Path) -> np.ndarray:
     if path.is_file():
         return np.load(path)
     flow = flow_sequence(image for _, image in iter_images(recording))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npy")
-    np.save(tmp, flow)
-    tmp.replace(path)
+    save_arrays_atomic(path, {"": flow})
     return flow
