@@ -140,6 +140,8 @@ def test_evaluate_kinematic_json_shape(tiny_checkpoint):
     import sys
     from pathlib import Path
 
+    from ego_pose_ros.dataset.reader import load_manifest
+
     data, out, _ = tiny_checkpoint
     exe = Path(sys.executable).parent / "ego_pose"
     run = subprocess.run([str(exe), "evaluate-kinematic", "--data", str(data), "--ckpt", str(out),
@@ -148,6 +150,8 @@ def test_evaluate_kinematic_json_shape(tiny_checkpoint):
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)
     keys = {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe"}
+    assert set(result["state_shift"]) == {t["subject"] for t in
+                                          load_manifest(data)["takes"]}
     for name in ("model", "reference"):
         assert set(result[name]) == {"overall", "sit", "push", "avoid", "walk"}
         for row in result[name].values():
@@ -188,3 +192,9 @@ def test_the_cross_subject_split_trains_without_the_held_out_subject(tiny_checkp
                                 split_key="cross_subject_split")
     assert sorted(t["id"] for t in result["takes"]) == held
     assert result["split_key"] == "cross_subject_split"
+    # the held-out subjects' states against the training normalisation, per subject
+    subjects = {t["subject"] for t in takes if t["subject"] in CROSS_SUBJECT_TEST}
+    assert set(result["state_shift"]) == subjects
+    for row in result["state_shift"].values():
+        assert row["frames"] > 0 and np.isfinite(row["tilt_msz"]) and row["angles_msz"] > 0
+        assert len(row["largest_offsets"]) == 4

@@ -15,14 +15,14 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ego_pose_ros.dataset.reader import read_take, take_paths
+from ego_pose_ros.dataset.reader import load_manifest, read_take, take_paths
 from ego_pose_ros.dataset.walks import heading
 from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.kinematic.flow import cached_flow
 from ego_pose_ros.kinematic.infer import KinematicEstimator
-from ego_pose_ros.kinematic.state import StateLayout
+from ego_pose_ros.kinematic.state import StateLayout, qpos_to_state
 
 TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
 
@@ -79,9 +79,12 @@ def evaluate_kinematic(data_dir: str | Path, checkpoint: str | Path | None = Non
     paths = take_paths(data_dir, None if split == "all" else split, split_key)
     if not paths:
         raise ValueError(f"{data_dir}: no takes in split {split!r} ({split_key})")
+    subject_of = {t["path"]: t.get("subject", "?") for t in load_manifest(data_dir)["takes"]}
     rows_model, rows_ref, per_take = [], [], []
+    shift = StateShift(layout, estimator.z_mean, estimator.z_std)
     for path in tqdm(paths, unit="take", disable=not progress):
         take = read_take(path, layout, images=False)
+        shift.add(subject_of.get(path.name, "?"), take.qpos)
         flows = cached_flow(path, data_dir / "cache" / "flow")
         qpos, _, _ = estimator.estimate_sequence(flows, take.qpos[0])
         ref = reference.estimate(take.vio_position, take.vio_quat_wxyz)
@@ -93,7 +96,39 @@ def evaluate_kinematic(data_dir: str | Path, checkpoint: str | Path | None = Non
         per_take.append({"id": take.take_id, "action": take.action,
                          "model": rows_model[-1][1], "reference": rows_ref[-1][1]})
     return {"model": aggregate(rows_model), "reference": aggregate(rows_ref),
-            "split": split, "split_key": split_key, "takes": per_take}
+            "split": split, "split_key": split_key, "takes": per_take,
+            "state_shift": shift.summary()}
+
+
+class StateShift:
+    """How far a split's true kinematic states lie from the checkpoint's training states, per
+    subject: the mean squared z-score (against the training mean and std kept in the
+    checkpoint) of the root tilt and of the joint angles, which is about 1 on the training
+    takes, and the joint angles whose mean is furthest off. A regressor cannot be expected to
+    recover an offset that large from motion it never saw."""
+
+    def __init__(self, layout: JointLayout, z_mean: np.ndarray, z_std: np.ndarray):
+        self.layout, self.sl = layout, StateLayout(layout.num_joints)
+        self.z_mean, self.z_std = np.asarray(z_mean), np.asarray(z_std)
+        self.scores: dict[str, list[np.ndarray]] = {}
+
+    def add(self, subject: str, qpos: np.ndarray) -> None:
+        z = (qpos_to_state(self.layout, qpos, 30.0) - self.z_mean) / self.z_std
+        self.scores.setdefault(subject, []).append(z)
+
+    def summary(self, top: int = 4) -> dict:
+        out = {}
+        for subject, zs in sorted(self.scores.items()):
+            z = np.concatenate(zs)
+            offset = z[:, self.sl.angles].mean(axis=0)
+            worst = np.argsort(-np.abs(offset))[:top]
+            out[subject] = {
+                "frames": int(len(z)),
+                "tilt_msz": float(np.mean(z[:, self.sl.tilt] ** 2)),
+                "angles_msz": float(np.mean(z[:, self.sl.angles] ** 2)),
+                "largest_offsets": {self.layout.joint_names[i]: float(offset[i])
+                                    for i in worst}}
+        return out
 
 
 def format_table(result: dict) -> str:
@@ -107,10 +142,20 @@ def format_table(result: dict) -> str:
             label = "PoseReg" if name == "model" else "mean pose"
             lines.append(f"{action:8s} {label:10s} " + " ".join(f"{row[k]:9.3f}"
                                                                 for k in TABLE_KEYS))
+    if result.get("state_shift"):
+        lines.append("true states against the checkpoint's training states (mean squared "
+                     "z-score; about 1 on its training takes), per subject:")
+        for subject, row in result["state_shift"].items():
+            offsets = ", ".join(f"{k} {v:+.2f}" for k, v in row["largest_offsets"].items())
+            lines.append(f"  subject {subject}: {row['frames']} frames, root tilt "
+                         f"{row['tilt_msz']:.2f}, joint angles {row['angles_msz']:.2f}; "
+                         f"largest mean offsets (std) {offsets}")
     return "\n".join(lines)
 
 
 def summary_json(result: dict) -> dict:
-    """The --json shape: {"model": {action: metrics}, "reference": {...}}."""
-    return {name: {action: {k: v for k, v in row.items() if k in TABLE_KEYS}
-                   for action, row in result[name].items()} for name in ("model", "reference")}
+    """The --json shape: {"model": {action: metrics}, "reference": {...}, "state_shift":
+    {subject: {...}}}."""
+    out = {name: {action: {k: v for k, v in row.items() if k in TABLE_KEYS}
+                  for action, row in result[name].items()} for name in ("model", "reference")}
+    return out | {"state_shift": result.get("state_shift", {})}
