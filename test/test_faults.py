@@ -18,8 +18,12 @@ from ego_pose_ros.ros.recording import RecordingError
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
 
 
-def run_on(bag: Path, out: Path) -> dict:
-    return R.run(bag, out, rate=2.0, render=False)
+def run_on(bag: Path, out: Path, rate: float = 0.0) -> dict:
+    # paced by the graph's output (rate 0) by default: these tests are about faults, and at a
+    # fixed rate a loaded machine drops frames (161 of 180 at 2x beside a fine-tuning run) for
+    # want of CPU. A recording that yields no output at all plays at a fixed rate instead: the
+    # paced player would wait pace_timeout_s for every image.
+    return R.run(bag, out, rate=rate, render=False)
 
 
 def assert_clean(summary: dict) -> None:
@@ -56,7 +60,7 @@ def test_duplicate_and_out_of_order_stamps(tmp_path):
 
 def test_an_unsupported_image_encoding_produces_nothing_and_says_why(tmp_path):
     with pytest.raises(R.RunError, match="only 0 of 180 frames were estimated"):
-        run_on(faults.mono16_images(SAMPLE, tmp_path / "bag"), tmp_path / "out")
+        run_on(faults.mono16_images(SAMPLE, tmp_path / "bag"), tmp_path / "out", rate=2.0)
     log = (tmp_path / "out" / "camera_vio_node.log").read_text()
     assert "found 'mono16'" in log
 
