@@ -452,7 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser(
         "evaluate-kinematic", help="kinematic regressor metrics beside a mean-pose reference",
         description="E_root, E_joint, E_vel, A_accel, E_mpjpe per action of PoseReg on a "
-                    "split, beside the mean training pose carried along the VIO trajectory.")
+                    "split, beside the mean training pose carried along the VIO trajectory, "
+                    "and how far each subject's true states lie from the checkpoint's "
+                    "training states.")
     p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
     p.add_argument("--ckpt", help="checkpoint (default: the shipped one)")
     p.add_argument("--split", default="test", choices=("train", "test", "all"))
