@@ -60,9 +60,14 @@ def test_a_rerun_reuses_the_fine_tuned_checkpoints(evaluated, sample_data):
     ckpts = sorted((out / "finetuned").rglob("*.pt"))
     assert len(ckpts) == 2 * len(B.FINETUNE_VARIANTS)
     stamps = [p.stat().st_mtime_ns for p in ckpts]
+    media = sorted((out / "media").iterdir())
+    media_stamps = [p.stat().st_mtime_ns for p in media]
     again = B.evaluate_benchmark(sample_data, out, B.BenchmarkConfig(
         split="all", takes=2, finetune=TINY), log=lambda *_: None)  # the same two takes
     assert [p.stat().st_mtime_ns for p in ckpts] == stamps
+    # the videos and strips of unchanged trajectories are not rendered again
+    assert len(media) == 4 and [p.stat().st_mtime_ns for p in media] == media_stamps
+    assert sorted(again["meta"]["media"]) == sorted(f"media/{p.name}" for p in media)
     assert again["ours_finetuned"] == result["ours_finetuned"]
 
 

@@ -178,11 +178,17 @@ class Harness:
         from ego_pose_ros.evaluation.strips import write_comparison
 
         ref = TakeReference.load(ref_path)
-        with np.load(self.out / "takes" / f"{path.name}.qpos.npz") as z:
-            qpos = {k: z[k] for k in ("ground_truth", *METHODS) if k in z.files}
+        poses = self.out / "takes" / f"{path.name}.qpos.npz"
         folder = self.out / "media"
         folder.mkdir(parents=True, exist_ok=True)
         video, strip = folder / f"{path.name}_{ref.action}.mp4", folder / f"{path.name}_{ref.action}.jpg"
+        # a resumed run keeps media rendered from the same trajectories (the strip is written
+        # after the video, so a strip newer than the trajectories means both are whole)
+        if video.is_file() and strip.is_file() and \
+                strip.stat().st_mtime >= poses.stat().st_mtime:
+            return video, strip
+        with np.load(poses) as z:
+            qpos = {k: z[k] for k in ("ground_truth", *METHODS) if k in z.files}
         write_comparison(video, strip, [SceneObject.from_description(d) for d in ref.objects],
                          qpos, self.layout.nq)
         return video, strip
