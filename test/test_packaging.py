@@ -58,3 +58,19 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
                          env=dict(env, PYTHONPATH=str(site)), cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert "inspect-motion" in run.stdout
+
+
+def test_every_shipped_checkpoint_has_a_model_card():
+    """Each checkpoint under ego_pose_ros/checkpoints has a card beside it that says how it was
+    made (the command, seed, data, hardware) and what it scores."""
+    folder = REPO / "ego_pose_ros" / "checkpoints"
+    checkpoints = sorted(folder.glob("*.pt"))
+    assert checkpoints
+    for ckpt in checkpoints:
+        card = ckpt.with_suffix(".md")
+        assert card.is_file(), f"{ckpt.name} has no model card {card.name}"
+        text = card.read_text()
+        for needed in ("## How it was made", "```bash", "seed", "Data:", "Hardware:",
+                       "## Test metrics", f"--out ego_pose_ros/checkpoints/{ckpt.name}"):
+            assert needed in text, f"{card.name} does not say {needed!r}"
+        assert "| --- |" in text.split("## Test metrics", 1)[1], f"{card.name}: no metrics table"
