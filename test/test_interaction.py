@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from ego_pose_ros.evaluation import interaction as I
-from ego_pose_ros.scene.objects import make_chair, make_obstacle
+from ego_pose_ros.scene.objects import make_box, make_chair, make_obstacle
 
 
 def test_sit_needs_the_pelvis_over_the_seat_where_the_truth_sits():
@@ -34,6 +34,20 @@ def test_push_counts_motion_along_the_true_direction():
     assert I.push_success(back, truth) is False
     assert I.push_success(None, truth) is False  # no physics, no push
     assert I.push_success(truth, np.zeros((T, 3))) is None  # nothing was pushed
+
+
+def test_a_box_the_markers_never_showed_was_not_pushed():
+    """The method simulates only the objects the marker estimator saw: a push take whose box
+    it never saw scores a failure (it crashed the benchmark on a held-out subject's take)."""
+    box = make_box(np.random.default_rng(0))
+    T = 30
+    truth = np.zeros((T, 3))
+    truth[:, 0] = np.linspace(0, 0.5, T)
+    qpos = np.zeros((T, 7))
+    args = ("push", [box], qpos, qpos)
+    assert I.interaction_success(*args, {}, {box.name: truth}) is False
+    assert I.interaction_success(*args, {box.name: truth}, {box.name: truth}) is True
+    assert I.interaction_success(*args, None, {box.name: truth}) is False  # no physics
 
 
 def test_avoid_fails_on_a_pose_inside_an_obstacle(model, layout):

@@ -105,7 +105,8 @@ def interaction_success(action: str, objects: list[SceneObject], qpos: np.ndarra
         if not boxes:
             return None
         name = boxes[0].name
-        return push_success(None if box_positions is None else box_positions[name],
+        # a box the marker estimator never saw is not in the method's simulation: it has none
+        return push_success(None if box_positions is None else box_positions.get(name),
                             gt_box_positions[name])
     if action == "avoid":
         return avoid_success([o for o in objects if o.kind == "obstacle"], qpos)
