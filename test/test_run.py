@@ -24,7 +24,11 @@ def leftover_nodes() -> list[str]:
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    summary = R.run(SAMPLE, out, rate=1.0, render=True)
+    # paced by the graph's output (rate 0), as `ego_pose bench` replays: every frame is
+    # estimated however busy the machine is. At a fixed 1x a machine running a fine-tuning job
+    # beside the tests dropped 18 of 180 frames for want of CPU (the real-time replay itself is
+    # covered by test_bag_player and test_faults' killed-node run).
+    summary = R.run(SAMPLE, out, rate=0.0, render=True)
     return out, summary
 
 
@@ -41,7 +45,7 @@ def test_an_estimate_for_almost_every_image_at_its_stamp(result):
     from ego_pose_ros.ros.recording import read_recording
 
     out, summary = result
-    assert summary["frames_out"] >= 0.95 * summary["frames_in"], summary
+    assert summary["frames_out"] >= 0.98 * summary["frames_in"], summary
     layout = JointLayout.from_model(load_model())
     estimate = R.read_estimate(out / "estimate.mcap", layout)
     truth = read_recording(SAMPLE, images=False)
@@ -83,7 +87,7 @@ def test_run_cli_refuses_a_bad_recording(tmp_path):
 def test_as_fast_as_the_graph_keeps_up_drops_no_frame(tmp_path):
     summary = R.run(SAMPLE, tmp_path, rate=0.0, render=False)
     assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
-    assert summary["frames_out"] >= 0.95 * summary["frames_in"], summary
+    assert summary["frames_out"] >= 0.98 * summary["frames_in"], summary
     assert summary["realtime_factor"] > 1.0  # faster than the recording, and paced
     # the CPU each process spent on the playback (what `ego_pose bench` divides per frame)
     cpu = summary["cpu_s"]
