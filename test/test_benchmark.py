@@ -95,6 +95,9 @@ def test_a_cross_subject_run_fills_the_cross_subject_table(evaluated, sample_dat
         split="test", split_key="cross_subject_split", **quick), command="cross run",
         log=lambda *_: None)
     assert [e["id"] for e in cross["per_take"]] == ["take_0002"]
+    cross_text = (tmp_path / "cross" / "RESULTS.md").read_text()
+    assert "## Held-out subjects (cross_subject_split)" in cross_text
+    assert "## Single-subject" not in cross_text
     assert set(cross["ours"]) == {"avoid", "overall"}
     single = B.evaluate_benchmark(sample_data, tmp_path / "single", B.BenchmarkConfig(
         split="all", actions=("sit",), **quick), command="single run", log=lambda *_: None,

@@ -400,7 +400,9 @@ def format_results(result: dict) -> str:
              "E_vel (rad/s), A_accel (rad/s^2, mean over elements), E_mpjpe (mm), foot "
              "skating (mm/frame in contact), penetration (mm below the floor), success "
              "(fraction of takes), fall_resets (mean resets per take).", "",
-             "## Single-subject", "", *_main_table(single, actions), ""]
+             "## Held-out subjects (cross_subject_split)"
+             if meta.get("split_key") == "cross_subject_split" else "## Single-subject", "",
+             *_main_table(single, actions), ""]
     cross = result.get("cross_subject") or {}
     lines += ["## Cross-subject", ""]
     run = meta.get("cross_subject_run")
