@@ -68,6 +68,7 @@ def _format_report(r: dict) -> str:
 
 
 def _build_humanoid(args: argparse.Namespace) -> int:
+    from ego_pose_ros.atomic import write_text_atomic
     from ego_pose_ros.humanoid.mjcf import build_mjcf
     from ego_pose_ros.humanoid.model import humanoid_xml_path, load_model, reference_skeleton
 
@@ -80,9 +81,7 @@ def _build_humanoid(args: argparse.Namespace) -> int:
             return 1
         print(f"{out} is up to date")
         return 0
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(xml)
-    os.replace(tmp, out)
+    write_text_atomic(out, xml)
     model = load_model(out)
     print(f"wrote {out}: {model.nbody - 1} bodies, nq {model.nq}, nv {model.nv}, "
           f"{model.nu} actuators, mass {model.body_mass.sum():.1f} kg")

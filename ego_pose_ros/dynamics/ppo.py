@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ego_pose_ros.atomic import replacing
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics.env import EgoPoseEnv, EnvConfig
@@ -429,7 +430,6 @@ def write_curves(history: list[dict], out: Path, names: tuple[str, ...] = TERMS)
     ax[2].legend()
     fig.tight_layout()
     path = Path(str(out.with_suffix("")) + ".curves.png")
-    tmp = path.with_name(path.name + ".partial.png")
-    fig.savefig(tmp, dpi=80)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=80)
     plt.close(fig)
-    tmp.replace(path)

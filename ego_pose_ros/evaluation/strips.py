@@ -7,14 +7,13 @@ their true poses of frame 0), every panel from the same camera following the tru
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import mujoco
 import numpy as np
 
+from ego_pose_ros.atomic import replacing
 from ego_pose_ros.evaluation.video import write_video
 from ego_pose_ros.scene.assemble import build_scene
 from ego_pose_ros.scene.objects import SceneObject
@@ -78,14 +77,7 @@ def write_comparison(video: str | Path, strip: str | Path, objects: list[SceneOb
                            axis=1) for n in names]
     image = np.concatenate(rows, axis=0)
     strip = Path(strip)
-    fd, tmp = tempfile.mkstemp(dir=strip.parent, suffix=".tmp" + strip.suffix)
-    os.close(fd)
-    try:
+    with replacing(strip) as tmp:
         if not cv2.imwrite(tmp, cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
                            [cv2.IMWRITE_JPEG_QUALITY, 85]):
             raise OSError(f"could not write {strip}")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, strip)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

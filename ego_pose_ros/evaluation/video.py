@@ -5,13 +5,13 @@ Set MUJOCO_GL=egl before mujoco is imported for head-less rendering (the CLI doe
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import imageio_ffmpeg
 import mujoco
 import numpy as np
+
+from ego_pose_ros.atomic import replacing
 
 
 def render_frames(model: mujoco.MjModel, qpos: np.ndarray, camera: str = "third_person",
@@ -30,10 +30,8 @@ def write_video(path: str | Path, frames, fps: float, size: tuple[int, int]) -> 
     """Write frames (an iterable of HxWx3 uint8) as H.264 mp4, atomically; returns the count."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.mp4")
-    os.close(fd)
     count = 0
-    try:
+    with replacing(path) as tmp:
         writer = imageio_ffmpeg.write_frames(tmp, size, fps=fps, codec="libx264",
                                              pix_fmt_out="yuv420p", macro_block_size=16,
                                              output_params=["-loglevel", "error"])
@@ -42,11 +40,6 @@ def write_video(path: str | Path, frames, fps: float, size: tuple[int, int]) -> 
             writer.send(np.ascontiguousarray(frame))
             count += 1
         writer.close()
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return count
 
 

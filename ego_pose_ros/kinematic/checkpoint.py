@@ -4,13 +4,12 @@ network config, the joint layout it was trained for, the training config and cur
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
+from ego_pose_ros.atomic import replacing
 from ego_pose_ros.kinematic.model import NetConfig, PoseRegNet
 
 FORMAT = "ego_pose_ros/kinematic"
@@ -27,15 +26,8 @@ def save(path: str | Path, payload: dict) -> None:
     """Write atomically (temporary file, then rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.pt")
-    os.close(fd)
-    try:
+    with replacing(path) as tmp:
         torch.save(payload, tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def load_checked(path: str | Path, fmt: str, version: int, required: tuple[str, ...],

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ego_pose_ros.atomic import replacing
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dataset.reader import check_split_key, load_manifest, read_take, take_paths
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -131,10 +132,9 @@ def _plot(curves: dict, path: Path) -> None:
     ax.legend()
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=100)
+    with replacing(path) as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
-    tmp.replace(path)
 
 
 def test_loss(net, split: Split, flow_scale, z_mean, z_std) -> float:

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ego_pose_ros.atomic import replacing
 
 
 @dataclass(frozen=True)
@@ -61,16 +61,9 @@ class Motion:
         path = Path(path)
         meta = {"name": self.name, "fps": self.fps, "source": self.source,
                 "subject": self.subject, "defects": [d.to_dict() for d in self.defects]}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-        os.close(fd)
-        try:
+        with replacing(path) as tmp:
             np.savez(tmp, qpos=self.qpos, qvel=self.qvel, source_frames=self.source_frames,
                      meta=np.array(json.dumps(meta)))
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
 
     @classmethod
     def load(cls, path: str | Path) -> "Motion":
