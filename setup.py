@@ -42,6 +42,8 @@ setup(
         "pyyaml>=6.0",
         "tqdm>=4.66",
         "matplotlib>=3.8",
+        "gymnasium>=1.0",
+        "threadpoolctl>=3.1",
     ],
     zip_safe=False,
     maintainer="ego_pose_ros developers",

@@ -147,3 +147,36 @@ def test_kinematic_initial_state_sits_at_the_true_root(refs, layout):
     assert info["init"] == "ground_truth"
     with pytest.raises(ValueError, match="init must be"):
         env.reset(options={"init": "random"})
+
+
+def test_the_vector_env_steps_each_copy_as_a_lone_env_would(refs, layout):
+    """EgoPoseVectorEnv computes observations and rewards for all copies in one pass; copy i
+    must see exactly what a lone EgoPoseEnv seeded with seed + i sees, through resets."""
+    from ego_pose_ros.dynamics.env import EgoPoseVectorEnv
+
+    K, cfg = 3, EnvConfig(horizon=6)
+    vec = EgoPoseVectorEnv(EgoPoseEnv(refs, layout, "ours", cfg), K)
+    lone = [EgoPoseEnv(refs, layout, "ours", cfg) for _ in range(K)]
+    obs, _ = vec.reset(seed=11)
+    for i, e in enumerate(lone):
+        np.testing.assert_array_equal(obs[i], e.reset(seed=11 + i)[0])
+    assert vec.observation_space.shape == (K, vec.obs_layout.dim)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(14):
+        a = rng.normal(0.0, 0.1, (K, layout.num_joints))
+        obs, rew, term, trunc, info = vec.step(a)
+        for i, e in enumerate(lone):
+            o, r, te, tr, inf = e.step(a[i])
+            assert (te, tr) == (term[i], trunc[i])
+            assert r == rew[i]
+            assert inf["reward_terms"] == {k: v[i] for k, v in info["reward_terms"].items()}
+            if te or tr:  # SAME_STEP autoreset: the episode's last observation is kept aside
+                ends += 1
+                assert info["_final_obs"][i]
+                np.testing.assert_array_equal(info["final_obs"][i], o)
+                o, _ = e.reset()
+            np.testing.assert_array_equal(obs[i], o)
+    assert ends >= K  # every copy went through a reset
+    with pytest.raises(ValueError, match="shape"):
+        vec.step(np.zeros((K - 1, layout.num_joints)))

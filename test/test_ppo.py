@@ -130,3 +130,39 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
         assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
+
+
+def test_a_worker_returns_each_environment_s_steps_contiguously(sample_refs):
+    """A rollout worker steps several environments together and hands back every
+    environment's steps as one contiguous segment: inside a segment each step's next
+    observation is the following step's observation, except where an episode ended."""
+    import functools
+    import multiprocessing as mp
+    import threading
+
+    from ego_pose_ros.dynamics.ppo import _worker, imitation_env
+
+    make = functools.partial(imitation_env, [str(p) for p in sample_refs], "ours",
+                             EnvConfig(horizon=8).to_dict())
+    probe = make()
+    D = probe.obs_layout.dim
+    net = pol.PolicyNet(D, probe.layout.num_joints, (16,))
+    weights = {k: v.numpy() for k, v in net.mean.state_dict().items()}
+    parent, child = mp.Pipe()
+    worker = threading.Thread(target=_worker, args=(child, make, 0, 3))
+    worker.start()
+    try:
+        parent.send((weights, np.zeros(D), np.ones(D), 5.0, -2.3, 30))
+        assert parent.poll(120), "the worker sent nothing back"
+        buf = parent.recv()
+    finally:
+        parent.send(None)
+        worker.join(60)
+    assert len(buf["obs"]) == 30 and buf["terms"].shape == (30, len(probe.reward_term_names))
+    ends = np.flatnonzero(buf["end"])
+    assert {9, 19, 29} <= set(ends.tolist())  # the end of each environment's 10 steps
+    for k in range(29):
+        if not buf["end"][k]:
+            np.testing.assert_array_equal(buf["next_obs"][k], buf["obs"][k + 1])
+    assert buf["episodes"] and all(length <= 8 for _, length, _ in buf["episodes"])
+    assert np.all(buf["term"] <= buf["end"])

@@ -22,7 +22,8 @@ import mujoco
 import numpy as np
 
 from ego_pose_ros.dynamics import reward as rw
-from ego_pose_ros.dynamics.observation import ObservationLayout, observation
+from ego_pose_ros.dynamics.observation import (ObjectBatch, ObservationLayout, observation,
+                                               observations)
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -130,10 +131,14 @@ def at_camera(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData
 
 def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
                   kin_qpos: np.ndarray) -> np.ndarray:
-    """The PD target of every hinge: the kinematic pose plus the residual (ours) or the action
-    itself (egopose), within the joint ranges."""
-    base = kin_qpos[layout.joint_qpos] if variant == "ours" else 0.0
+    """The PD target of every hinge (..., J) for actions (..., J) and kinematic poses
+    (..., nq): the kinematic pose plus the residual (ours) or the action itself (egopose),
+    within the joint ranges."""
+    base = kin_qpos[..., layout.joint_qpos] if variant == "ours" else 0.0
     return np.clip(base + action, layout.joint_range[:, 0], layout.joint_range[:, 1])
+
+
+MAX_SCENE_STATES = 8  # per environment; each is 0.6 MB, and another costs 1 ms to make
 
 
 class EgoPoseEnv(gym.Env):
@@ -141,7 +146,10 @@ class EgoPoseEnv(gym.Env):
     reward_term_names = rw.TERMS
 
     def __init__(self, references: list[TakeReference], layout: JointLayout,
-                 variant: str = "ours", config: EnvConfig | None = None):
+                 variant: str = "ours", config: EnvConfig | None = None,
+                 scenes: dict[int, SceneSim] | None = None):
+        """``scenes``: take index -> a simulation of its scene, shared by environments over
+        the same references (EgoPoseVectorEnv), whose models they share."""
         if not references:
             raise ValueError("the environment needs at least one take reference")
         self.references = references
@@ -154,7 +162,8 @@ class EgoPoseEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_layout.dim,),
                                                 np.float32)
         self.action_space = gym.spaces.Box(-np.inf, np.inf, (layout.num_joints,), np.float32)
-        self._sims: dict[int, SceneSim] = {}
+        self._scenes = {} if scenes is None else scenes
+        self._sims: dict[int, SceneSim] = {}  # this environment's own states, latest last
         self.ref: TakeReference | None = None
         self.sim: SceneSim | None = None
         self.t = self.end = 0
@@ -164,10 +173,16 @@ class EgoPoseEnv(gym.Env):
         return 1.0 / FPS
 
     def _sim(self, i: int) -> SceneSim:
-        if i not in self._sims:
+        if i in self._sims:
+            self._sims[i] = self._sims.pop(i)
+        else:
             objects = [SceneObject.from_description(d) for d in self.references[i].objects]
-            self._sims[i] = SceneSim(objects, self.layout, self.config.physics_hz,
-                                     self.config.substeps)
+            sim = SceneSim(objects, self.layout, self.config.physics_hz, self.config.substeps,
+                           model_from=self._scenes.get(i))
+            self._scenes.setdefault(i, sim)
+            self._sims[i] = sim
+            while len(self._sims) > MAX_SCENE_STATES:
+                del self._sims[next(iter(self._sims))]
         return self._sims[i]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -249,3 +264,109 @@ class EgoPoseEnv(gym.Env):
                 "frame": self.t}
         return (self._observation(), rw.total(terms, self.config.weights), terminated,
                 truncated, info)
+
+
+class EgoPoseVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` copies of one :class:`EgoPoseEnv` (sharing its take references), stepped
+    together: each copy simulates its own scene, and the observations and rewards of all of
+    them are computed in one pass of numpy over the batch, which is where most of a step's
+    Python time went (cProfile: observation and reward were 85% of the step outside
+    MuJoCo). An episode that ends is reset in the same step (gymnasium's SAME_STEP
+    autoreset): the returned row is the new episode's first observation, and, as gymnasium's
+    own vector environments do, ``info["final_obs"]`` and ``info["final_info"]`` hold the last
+    observation and the step's info of the episode that ended (masks ``_final_obs`` and
+    ``_final_info``)."""
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, env: EgoPoseEnv, num_envs: int):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, found {num_envs}")
+        self.envs = [env] + [EgoPoseEnv(env.references, env.layout, env.variant, env.config,
+                                        scenes=env._scenes) for _ in range(num_envs - 1)]
+        self.num_envs = num_envs
+        self.layout, self.obs_layout, self.config = env.layout, env.obs_layout, env.config
+        self.reward_term_names = env.reward_term_names
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = gym.vector.utils.batch_space(env.observation_space, num_envs)
+        self.action_space = gym.vector.utils.batch_space(env.action_space, num_envs)
+        L = self.layout
+        # every humanoid body comes before the objects' bodies in each scene
+        self._ids = np.asarray(L.body_ids)
+        self._n_bodies = int(self._ids.max()) + 1
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """``seed``: copy i is seeded with seed + i."""
+        obs, infos = [], []
+        for i, e in enumerate(self.envs):
+            o, info = e.reset(seed=None if seed is None else seed + i, options=options)
+            obs.append(o)
+            infos.append(info)
+        return np.stack(obs), {"reset": infos}
+
+    def _gather(self):
+        L, K, nb = self.layout, self.num_envs, self._n_bodies
+        qpos, qvel = np.empty((K, L.nq)), np.empty((K, L.nv))
+        xpos, xquat = np.empty((K, nb, 3)), np.empty((K, nb, 4))
+        for i, e in enumerate(self.envs):
+            d = e.sim.data
+            qpos[i], qvel[i] = d.qpos[:L.nq], d.qvel[:L.nv]
+            xpos[i], xquat[i] = d.xpos[:nb], d.xquat[:nb]
+        return qpos, qvel, xpos, xquat
+
+    def _observations(self, qpos, qvel, xpos) -> np.ndarray:
+        L = self.layout
+        nxt = [min(e.t + 1, e.ref.num_frames - 1) for e in self.envs]
+        kin = np.stack([e.ref.kin_qpos[n] for e, n in zip(self.envs, nxt)])
+        kin_prev = np.stack([e.ref.kin_qpos[n - 1] for e, n in zip(self.envs, nxt)])
+        kin_vel = np.stack([e.ref.kin_joint_vel[n] for e, n in zip(self.envs, nxt)])
+        phi = np.stack([e.ref.phi[n] for e, n in zip(self.envs, nxt)])
+        objects = ObjectBatch.from_lists([e.sim.object_states() for e in self.envs])
+        return observations(self.obs_layout, L, qpos, qvel, xpos[:, L.body_ids], phi, objects,
+                            kin, kin_prev, kin_vel, FPS)
+
+    def step(self, actions):
+        L, K = self.layout, self.num_envs
+        actions = np.asarray(actions, float)
+        if actions.shape != (K, L.num_joints) or not np.all(np.isfinite(actions)):
+            raise ValueError(f"expected finite actions of shape {(K, L.num_joints)}, found "
+                             f"shape {actions.shape}")
+        if any(e.ref is None for e in self.envs):
+            raise RuntimeError("call reset() before step()")
+        kin = np.stack([e.ref.kin_qpos[e.t + 1] for e in self.envs])
+        targets = target_angles(self.envs[0].variant, L, actions, kin)
+        fell = np.empty(K, bool)
+        for i, e in enumerate(self.envs):
+            fell[i] = e.sim.step(targets[i])
+            e.t += 1
+        qpos, qvel, xpos, xquat = self._gather()
+        refs = [(e.ref, e.t) for e in self.envs]
+        gt_q = np.stack([r.gt_qpos[t] for r, t in refs])
+        gt_v = np.stack([r.gt_qvel[t] for r, t in refs])
+        local = local_body_quats(self.envs[0].sim.model, L, xquat)
+        root_pos, root_quat = L.root_pos(qpos), L.root_quat(qpos)
+        ee = root_relative(xpos[:, L.end_effector_ids], root_pos, root_quat)
+        terms = rw.reward_term_arrays(
+            local, np.stack([r.gt_local_quat[t] for r, t in refs]), ee,
+            np.stack([r.gt_ee[t] for r, t in refs]), L.root_linvel(qvel), L.root_linvel(gt_v),
+            L.root_angvel(qvel), L.root_angvel(gt_v), root_quat, L.root_quat(gt_q), root_pos,
+            L.root_pos(gt_q))
+        rewards = rw.totals(terms, self.config.weights)
+        d = root_pos - L.root_pos(gt_q)
+        root_error = np.sqrt((d * d).sum(axis=-1))
+        lost = root_error > self.config.max_root_error_m
+        terminated = fell | lost
+        truncated = ~terminated & np.array([e.t >= e.end for e in self.envs])
+        obs = self._observations(qpos, qvel, xpos)
+        info = {"reward_terms": terms, "fell": fell, "lost": lost, "root_error_m": root_error,
+                "frame": np.array([e.t for e in self.envs])}
+        done = terminated | truncated
+        if done.any():
+            info["final_info"], info["_final_info"] = dict(info), done
+            info["final_obs"] = np.full(K, None, object)  # one observation per ended episode
+            info["_final_obs"] = done
+            for i in np.flatnonzero(done):
+                info["final_obs"][i] = obs[i].copy()
+                obs[i], _ = self.envs[i].reset()
+        return obs, rewards, terminated, truncated, info

@@ -36,21 +36,40 @@ OBJECT_FEATURES = 1 + len(OBJECT_KINDS) + 3 + 2 + 3
 VARIANTS = ("ours", "egopose")
 
 
-def _yaw_and_tilt(quat_wxyz: np.ndarray) -> tuple[float, np.ndarray]:
-    """Heading of the body x axis, and gravity (0, 0, -1) in the body frame."""
-    w, x, y, z = quat_wxyz
-    # rotation matrix columns from the unit quaternion
-    r00 = 1 - 2 * (y * y + z * z)
-    r10 = 2 * (x * y + w * z)
-    gravity = -np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
-    return float(np.arctan2(r10, r00)), gravity
+# Every function below takes one sample or a batch: arrays with any leading dimensions
+# (..., n). The training environment computes all of a worker's environments in one pass; the
+# node and evaluation pass one sample through the same code.
+
+# products of quaternion components (w x y z), as indices into the flattened 4 x 4 outer product
+_W, _X, _Y, _Z = range(4)
+_FIRST = np.array([4 * _Y + _Y, 4 * _X + _Y, 4 * _X + _Z, 4 * _Y + _Z, 4 * _X + _X])
+_SECOND = np.array([4 * _Z + _Z, 4 * _W + _Z, 4 * _W + _Y, 4 * _W + _X, 4 * _Y + _Y])
+_SIGN = np.array([1.0, 1.0, -1.0, 1.0, 1.0])
 
 
-def _to_heading(v: np.ndarray, yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.array(v, float, copy=True)
-    out[..., 0] = c * v[..., 0] + s * v[..., 1]
-    out[..., 1] = -s * v[..., 0] + c * v[..., 1]
+def _yaw_and_tilt(quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 4) -> heading of the body x axis (...), and gravity (0, 0, -1) in the body frame
+    (..., 3), from the rotation matrix entries of the unit quaternion:
+    r00 = 1 - 2 (y^2 + z^2), r10 = 2 (x y + w z), and gravity = -(r20, r21, r22) with
+    r20 = 2 (x z - w y), r21 = 2 (y z + w x), r22 = 1 - 2 (x^2 + y^2)."""
+    q = np.asarray(quat_wxyz, float)
+    products = (q[..., :, None] * q[..., None, :]).reshape(*q.shape[:-1], 16)
+    t = 2 * (products[..., _FIRST] + _SIGN * products[..., _SECOND])
+    gravity = np.empty(q.shape[:-1] + (3,))
+    gravity[..., 0] = -t[..., 2]
+    gravity[..., 1] = -t[..., 3]
+    gravity[..., 2] = -(1 - t[..., 4])
+    return np.arctan2(t[..., 1], 1 - t[..., 0]), gravity
+
+
+def _turned(v: np.ndarray, c, s) -> np.ndarray:
+    """(..., 3) world vectors in the frame turned about the vertical by the heading whose
+    cosine and sine are ``c`` and ``s`` (broadcast against ``v[..., 0]``)."""
+    v = np.asarray(v, float)
+    out = v.copy()
+    x, y = v[..., 0], v[..., 1]
+    out[..., 0] = c * x + s * y
+    out[..., 1] = -s * x + c * y
     return out
 
 
@@ -117,68 +136,139 @@ class ObjectState:
     half: np.ndarray  # (3,) bounding-box half sizes
 
 
+_NO_KIND = np.zeros(len(OBJECT_KINDS))
+_KIND_ONE_HOT = {k: np.eye(len(OBJECT_KINDS))[i] for i, k in enumerate(OBJECT_KINDS)}
+
+
+@dataclass
+class ObjectBatch:
+    """The objects of N samples, padded to the most objects M any sample has."""
+
+    present: np.ndarray  # (N, M) bool
+    kind: np.ndarray  # (N, M, len(OBJECT_KINDS)) one-hot (zeros for another kind)
+    centre: np.ndarray  # (N, M, 3)
+    yaw: np.ndarray  # (N, M)
+    half: np.ndarray  # (N, M, 3)
+
+    @classmethod
+    def from_lists(cls, objects: list[list[ObjectState]]) -> "ObjectBatch":
+        n, m = len(objects), max((len(o) for o in objects), default=0)
+        out = cls(np.zeros((n, m), bool), np.zeros((n, m, len(OBJECT_KINDS))),
+                  np.zeros((n, m, 3)), np.zeros((n, m)), np.zeros((n, m, 3)))
+        for i, objs in enumerate(objects):
+            for j, o in enumerate(objs):
+                out.present[i, j] = True
+                out.kind[i, j] = _KIND_ONE_HOT.get(o.kind, _NO_KIND)
+                out.centre[i, j] = o.centre
+                out.yaw[i, j] = o.yaw
+                out.half[i, j] = o.half
+        return out
+
+
 def humanoid_features(layout: JointLayout, qpos: np.ndarray, qvel: np.ndarray,
-                      body_pos: np.ndarray) -> tuple[np.ndarray, float]:
-    """z_t, and the root heading (for the other parts)."""
-    root = qpos[layout.root_qpos:layout.root_qpos + 3]
-    yaw, gravity = _yaw_and_tilt(qpos[layout.root_qpos + 3:layout.root_qpos + 7])
-    lin = _to_heading(qvel[layout.root_qvel:layout.root_qvel + 3], yaw)
-    ang = qvel[layout.root_qvel + 3:layout.root_qvel + 6]
-    rel = _to_heading(body_pos[1:] - root, yaw)
-    return np.concatenate([[root[2]], gravity, qpos[layout.joint_qpos], lin, ang,
-                           qvel[layout.joint_qvel], rel.ravel()]), yaw
+                      body_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """z_t (..., humanoid_dim), and the root heading (...) for the other parts. ``qpos``
+    (..., nq), ``qvel`` (..., nv), ``body_pos`` (..., B, 3)."""
+    rq, rv = layout.root_qpos, layout.root_qvel
+    root = qpos[..., rq:rq + 3]
+    yaw, gravity = _yaw_and_tilt(qpos[..., rq + 3:rq + 7])
+    # the root's linear velocity and every other body's offset from the root, turned at once
+    vectors = np.concatenate([qvel[..., None, rv:rv + 3], body_pos[..., 1:, :]
+                              - root[..., None, :]], axis=-2)
+    vectors = _turned(vectors, np.cos(yaw)[..., None], np.sin(yaw)[..., None])
+    ang = qvel[..., rv + 3:rv + 6]
+    return np.concatenate([root[..., 2:3], gravity, qpos[..., layout.joint_qpos],
+                           vectors[..., 0, :], ang, qvel[..., layout.joint_qvel],
+                           vectors[..., 1:, :].reshape(*vectors.shape[:-2], -1)],
+                          axis=-1), yaw
 
 
-def object_features(objects: list[ObjectState], root: np.ndarray, yaw: float) -> np.ndarray:
-    out = np.zeros((OBJECT_SLOTS, OBJECT_FEATURES))
-    if objects:
-        dist = [np.hypot(*(o.centre[:2] - root[:2])) for o in objects]
-        for slot, i in enumerate(np.argsort(dist)[:OBJECT_SLOTS]):
-            o = objects[i]
-            kind = np.zeros(len(OBJECT_KINDS))
-            if o.kind in OBJECT_KINDS:
-                kind[OBJECT_KINDS.index(o.kind)] = 1.0
-            d = wrap_angle(o.yaw - yaw)
-            out[slot] = np.concatenate([[1.0], kind, _to_heading(o.centre - root, yaw),
-                                        [np.cos(d), np.sin(d)], o.half])
-    return out.ravel()
+def object_features(objects: ObjectBatch, root: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """o_t (N, object_dim): the OBJECT_SLOTS nearest objects of each sample, nearest first
+    (ties in the objects' order). ``root`` (N, 3), ``yaw`` (N,)."""
+    n, m = objects.present.shape
+    out = np.zeros((n, OBJECT_SLOTS, OBJECT_FEATURES))
+    if m:
+        dist = np.hypot(objects.centre[..., 0] - root[:, None, 0],
+                        objects.centre[..., 1] - root[:, None, 1])
+        order = np.argsort(np.where(objects.present, dist, np.inf), axis=1,
+                           kind="stable")[:, :OBJECT_SLOTS]
+        samples = np.arange(n)[:, None]
+
+        def pick(a):
+            return a[samples, order]
+
+        k, slots = len(OBJECT_KINDS), order.shape[1]
+        present = pick(objects.present)
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        d = wrap_angle(pick(objects.yaw) - yaw[:, None])
+        rows = out[:, :slots]
+        rows[..., 0] = 1.0
+        rows[..., 1:1 + k] = pick(objects.kind)
+        rows[..., 1 + k:4 + k] = _turned(pick(objects.centre) - root[:, None, :], c, s)
+        rows[..., 4 + k] = np.cos(d)
+        rows[..., 5 + k] = np.sin(d)
+        rows[..., 6 + k:9 + k] = pick(objects.half)
+        rows[~present] = 0.0  # empty slots are zeros
+    return out.reshape(n, -1)
 
 
 def kinematic_features(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.ndarray | None,
                        kin_joint_vel: np.ndarray, sim_angles: np.ndarray, fps: float,
                        sim_root: np.ndarray | None = None,
-                       sim_yaw: float | None = None) -> np.ndarray:
-    """The q_bar part; with ``sim_root`` and ``sim_yaw``, also the kinematic root relative to
-    the simulated one."""
-    root = kin_qpos[layout.root_qpos:layout.root_qpos + 3]
-    yaw, gravity = _yaw_and_tilt(kin_qpos[layout.root_qpos + 3:layout.root_qpos + 7])
-    angles = kin_qpos[layout.joint_qpos]
+                       sim_yaw: np.ndarray | None = None) -> np.ndarray:
+    """The q_bar part (..., kinematic_dim); with ``sim_root`` and ``sim_yaw``, also the
+    kinematic root relative to the simulated one."""
+    rq = layout.root_qpos
+    root = kin_qpos[..., rq:rq + 3]
+    angles = kin_qpos[..., layout.joint_qpos]
     if kin_prev is None:
-        lin, yaw_rate = np.zeros(3), 0.0
+        yaw, gravity = _yaw_and_tilt(kin_qpos[..., rq + 3:rq + 7])
+        lin, yaw_rate = np.zeros(root.shape), np.zeros(yaw.shape)
     else:
-        prev_yaw, _ = _yaw_and_tilt(kin_prev[layout.root_qpos + 3:layout.root_qpos + 7])
-        lin = _to_heading((root - kin_prev[layout.root_qpos:layout.root_qpos + 3]) * fps, yaw)
-        yaw_rate = float(wrap_angle(yaw - prev_yaw)) * fps
-    parts = [[root[2]], gravity, angles, angles - sim_angles, kin_joint_vel, lin, [yaw_rate]]
+        yaws, gravities = _yaw_and_tilt(np.stack([kin_qpos[..., rq + 3:rq + 7],
+                                                  kin_prev[..., rq + 3:rq + 7]]))
+        yaw, prev_yaw, gravity = yaws[0], yaws[1], gravities[0]
+        lin = _turned((root - kin_prev[..., rq:rq + 3]) * fps, np.cos(yaw), np.sin(yaw))
+        yaw_rate = wrap_angle(yaw - prev_yaw) * fps
+    parts = [root[..., 2:3], gravity, angles, angles - sim_angles, kin_joint_vel, lin,
+             yaw_rate[..., None]]
     if sim_root is not None:
-        d = float(wrap_angle(yaw - sim_yaw))
-        parts += [_to_heading(root - sim_root, sim_yaw), [np.cos(d), np.sin(d)]]
-    return np.concatenate(parts)
+        d = wrap_angle(yaw - sim_yaw)
+        parts += [_turned(root - sim_root, np.cos(sim_yaw), np.sin(sim_yaw)),
+                  np.cos(d)[..., None], np.sin(d)[..., None]]
+    return np.concatenate(parts, axis=-1)
 
 
-def observation(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel, body_pos,
-                phi, objects=None, kin_qpos=None, kin_prev=None, kin_joint_vel=None,
-                fps: float = 30.0) -> np.ndarray:
+def observations(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel, body_pos,
+                 phi, objects: ObjectBatch | None = None, kin_qpos=None, kin_prev=None,
+                 kin_joint_vel=None, fps: float = 30.0) -> np.ndarray:
+    """s_t of N samples at once, (N, dim) float32: ``qpos`` (N, nq), ``qvel`` (N, nv),
+    ``body_pos`` (N, B, 3), ``phi`` (N, phi_dim), and for ours the objects and the kinematic
+    targets (N, nq), (N, nq) or None, (N, J)."""
     z, yaw = humanoid_features(layout, qpos, qvel, body_pos)
     parts = [z, np.asarray(phi, float)]
     if obs_layout.variant == "ours":
-        root = qpos[layout.root_qpos:layout.root_qpos + 3]
-        parts.append(object_features(objects or [], root, yaw))
+        root = qpos[..., layout.root_qpos:layout.root_qpos + 3]
+        parts.append(object_features(objects or ObjectBatch.from_lists([[]] * len(qpos)),
+                                     root, yaw))
         parts.append(kinematic_features(
-            layout, kin_qpos, kin_prev, kin_joint_vel, qpos[layout.joint_qpos], fps,
+            layout, kin_qpos, kin_prev, kin_joint_vel, qpos[..., layout.joint_qpos], fps,
             *((root, yaw) if obs_layout.root_target else (None, None))))
-    out = np.concatenate(parts).astype(np.float32)
-    if out.shape != (obs_layout.dim,):
-        raise ValueError(f"observation has {out.shape[0]} values, the layout expects "
+    out = np.concatenate(parts, axis=-1).astype(np.float32)
+    if out.shape[-1] != obs_layout.dim:
+        raise ValueError(f"observation has {out.shape[-1]} values, the layout expects "
                          f"{obs_layout.dim}")
     return out
+
+
+def observation(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel, body_pos,
+                phi, objects: list[ObjectState] | None = None, kin_qpos=None, kin_prev=None,
+                kin_joint_vel=None, fps: float = 30.0) -> np.ndarray:
+    """s_t of one sample, (dim,) float32 (:func:`observations` of a batch of one)."""
+    def one(x):
+        return None if x is None else np.asarray(x, float)[None]
+
+    return observations(obs_layout, layout, one(qpos), one(qvel), one(body_pos), one(phi),
+                        ObjectBatch.from_lists([list(objects or [])]), one(kin_qpos),
+                        one(kin_prev), one(kin_joint_vel), fps)[0]

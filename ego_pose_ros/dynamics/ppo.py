@@ -1,8 +1,9 @@
 """`ego_pose train-policy`: PPO for the physics policy (ours, or the EgoPose baseline).
 
-Per iteration, ``workers`` processes each run their own environment for
-``samples_per_iter / workers`` control steps with the current policy (Gaussian, fixed log std,
-the mean evaluated with numpy), and send back observations, actions, rewards and flags. The
+Per iteration, ``workers`` processes each collect ``samples_per_iter / workers`` control steps
+with the current policy (Gaussian, fixed log std, the mean evaluated with numpy), stepping
+``envs_per_worker`` environments together (EgoPoseVectorEnv), and send back observations,
+actions, rewards and flags, each environment's steps contiguous. The
 main process then computes the values, generalised advantage estimates (which bootstrap
 through a truncation, and stop at a termination), and runs ``epochs`` passes of the clipped
 surrogate objective over minibatches, with a separate value loss and optimiser. Observations
@@ -32,7 +33,7 @@ import torch
 from ego_pose_ros.atomic import replacing
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.env import EgoPoseEnv, EnvConfig
+from ego_pose_ros.dynamics.env import EgoPoseEnv, EgoPoseVectorEnv, EnvConfig
 from ego_pose_ros.dynamics.reference import TakeReference
 from ego_pose_ros.dynamics.reward import TERMS
 
@@ -46,6 +47,10 @@ class PPOConfig:
     """Seeds torch, the workers' environments and their action noise."""
     workers: int = 2
     """Rollout processes."""
+    envs_per_worker: int = 8
+    """Environments each worker steps together, their observations and rewards computed in
+    one numpy pass (EgoPoseVectorEnv): 1 steps one environment at a time, as before this
+    option existed."""
     samples_per_iter: int = 4096
     """Control steps collected per iteration, over all workers."""
     iterations: int = 1000
@@ -93,6 +98,8 @@ class PPOConfig:
         from ego_pose_ros.dataset.reader import check_split_key
 
         check_split_key(self.split_key)
+        if self.envs_per_worker < 1:
+            raise ValueError(f"envs_per_worker must be >= 1, found {self.envs_per_worker}")
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "PPOConfig":
@@ -147,17 +154,53 @@ def imitation_env(ref_paths: list[str], variant: str, env_cfg: dict) -> EgoPoseE
                       EnvConfig.from_dict(env_cfg))
 
 
-def _worker(conn, make_env, seed: int) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+def vectorised(env, num_envs: int):
+    """``num_envs`` copies of the training environment stepped in one batch; any other
+    environment (fine-tuning's, one take) alone, through gymnasium's SyncVectorEnv."""
+    import gymnasium as gym
+
+    if isinstance(env, EgoPoseEnv):
+        return EgoPoseVectorEnv(env, num_envs)
+    return gym.vector.SyncVectorEnv([lambda: env],
+                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+
+
+def _step_values(info: dict, done: np.ndarray, names) -> tuple[np.ndarray, np.ndarray]:
+    """(reward terms (K, len(names)), falls (K,)) of the step a vector environment just took.
+    gymnasium's vector environments keep the step's info of an environment they reset in the
+    same step under ``final_info``."""
+    final = info.get("final_info") if done.any() else None
+
+    def value(get):
+        if final is None:
+            return get(info)
+        try:
+            now = get(info)
+        except KeyError:  # every environment was reset
+            return get(final)
+        return np.where(done, get(final), now)
+
+    terms = np.stack([value(lambda d, t=t: d["reward_terms"][t]) for t in names], axis=-1)
+    return terms, value(lambda d: d["fell"])
+
+
+def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
+    from threadpoolctl import threadpool_limits
+
+    # one thread each for torch and numpy's BLAS: the workers already fill the cores, and the
+    # batched policy products on BLAS threads beside another worker halved the rollout rate
     torch.set_num_threads(1)
+    threadpool_limits(1)
     env = make_env()
     names = env.reward_term_names
     # an environment whose reward depends on the policy's mean (fine-tuning's action term)
     # is told the mean before each step
     observe = getattr(env, "observe_policy_mean", None)
+    venv = vectorised(env, envs_per_worker)
+    K, A = venv.num_envs, env.action_space.shape[0]
     rng = np.random.default_rng(seed)
-    obs, _ = env.reset(seed=seed)
-    ep_ret, ep_len = 0.0, 0
+    obs, _ = venv.reset(seed=seed)
+    ep_ret, ep_len = np.zeros(K), np.zeros(K, int)
     while True:
         msg = conn.recv()
         if msg is None:
@@ -166,46 +209,52 @@ def _worker(conn, make_env, seed: int) -> None:
         # float32, the torch network's precision (NumpyMLP)
         mlp = pol.NumpyMLP(weights, np.float32)
         norm = pol.Normaliser(np.float32(mean), np.float32(var), clip)
-        D, A = len(obs), env.action_space.shape[0]
-        buf = {"obs": np.empty((n, D), np.float32), "next_obs": np.empty((n, D), np.float32),
-               "act": np.empty((n, A), np.float32), "rew": np.empty(n),
-               "term": np.zeros(n), "end": np.zeros(n), "terms": np.empty((n, len(names)))}
+        # time-major while collecting; each environment's steps are made contiguous at the end
+        T, D = -(-n // K), obs.shape[1]
+        buf = {"obs": np.empty((T, K, D), np.float32), "next_obs": np.empty((T, K, D), np.float32),
+               "act": np.empty((T, K, A), np.float32), "rew": np.empty((T, K)),
+               "term": np.zeros((T, K)), "end": np.zeros((T, K)),
+               "terms": np.empty((T, K, len(names)))}
         episodes = []
         t0 = time.perf_counter()
-        for k in range(n):
+        for k in range(T):
             mu = mlp(norm(obs)).astype(float)
             if observe is not None:
-                observe(mu)
-            a = mu + np.exp(log_std) * rng.standard_normal(A)
-            nobs, r, term, trunc, info = env.step(a)
-            buf["obs"][k], buf["next_obs"][k], buf["act"][k], buf["rew"][k] = obs, nobs, a, r
-            buf["terms"][k] = [info["reward_terms"][t] for t in names]
+                observe(mu[0])
+            a = mu + np.exp(log_std) * rng.standard_normal((K, A))
+            nobs, r, term, trunc, info = venv.step(a)
+            done = term | trunc
+            buf["obs"][k], buf["act"][k], buf["rew"][k] = obs, a, r
+            buf["next_obs"][k] = nobs
+            for i in np.flatnonzero(done):  # the episode's own last observation
+                buf["next_obs"][k, i] = info["final_obs"][i]
+            buf["terms"][k], fell = _step_values(info, done, names)
+            buf["term"][k], buf["end"][k] = term, done
             ep_ret += r
             ep_len += 1
-            if term or trunc:
-                buf["term"][k], buf["end"][k] = float(term), 1.0
-                episodes.append((ep_ret, ep_len, bool(info["fell"])))
-                ep_ret, ep_len = 0.0, 0
-                obs, _ = env.reset()
-            else:
-                obs = nobs
+            for i in np.flatnonzero(done):
+                episodes.append((float(ep_ret[i]), int(ep_len[i]), bool(fell[i])))
+                ep_ret[i], ep_len[i] = 0.0, 0
+            obs = nobs
         buf["end"][-1] = 1.0
-        buf["episodes"] = episodes
-        buf["term_names"] = names
-        buf["seconds"] = time.perf_counter() - t0
-        conn.send(buf)
+        out = {key: np.swapaxes(v, 0, 1).reshape(T * K, *v.shape[2:]) for key, v in buf.items()}
+        out["episodes"] = episodes
+        out["term_names"] = names
+        out["seconds"] = time.perf_counter() - t0
+        conn.send(out)
 
 
 class WorkerPool:
     """``make_env``: a picklable callable (a module-level function or a partial of one) that
     builds a worker's environment."""
 
-    def __init__(self, make_env, workers: int, seed: int):
+    def __init__(self, make_env, workers: int, seed: int, envs_per_worker: int = 1):
         ctx = mp.get_context("spawn")
         self.conns, self.procs = [], []
         for w in range(workers):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, make_env, seed * 1000 + w),
+            p = ctx.Process(target=_worker,
+                            args=(child, make_env, seed * 1000 + w, envs_per_worker),
                             daemon=True)
             p.start()
             self.conns.append(parent)
@@ -308,7 +357,8 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
         start_iter, elapsed_before = payload["iteration"], payload["wall_seconds"]
         log(f"resuming {out} at iteration {start_iter} ({elapsed_before / 60:.1f} min spent)")
         torch.manual_seed(cfg.seed + start_iter)
-    pool = WorkerPool(make_env, cfg.workers, cfg.seed + 7919 * start_iter)
+    pool = WorkerPool(make_env, cfg.workers, cfg.seed + 7919 * start_iter,
+                      cfg.envs_per_worker)
     names = probe.reward_term_names
     t_start = time.perf_counter()
     it = start_iter

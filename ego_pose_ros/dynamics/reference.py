@@ -69,6 +69,9 @@ class TakeReference:
                        z["kin_joint_vel"], z["phi"], pos, quat)
 
 
+_YZX, _ZXY = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
 def local_body_quats(model: mujoco.MjModel, layout: JointLayout, xquat: np.ndarray) -> np.ndarray:
     """(..., nbody, 4) world body quaternions (w x y z) -> (..., B-1, 4) x y z w rotations of
     the humanoid's non-root bodies relative to their parents (parent^-1 * body).
@@ -80,20 +83,25 @@ def local_body_quats(model: mujoco.MjModel, layout: JointLayout, xquat: np.ndarr
     p = xquat[..., model.body_parentid[ids], :]
     pw, pv = p[..., :1], -p[..., 1:]  # conjugate of the parent
     bw, bv = b[..., :1], b[..., 1:]
-    w = pw * bw - np.sum(pv * bv, axis=-1, keepdims=True)
-    cross = pv[..., [1, 2, 0]] * bv[..., [2, 0, 1]] - pv[..., [2, 0, 1]] * bv[..., [1, 2, 0]]
-    v = pw * bv + bw * pv + cross
-    return np.concatenate([v, w], axis=-1)
+    out = np.empty(b.shape)
+    out[..., 3:] = pw * bw - (pv * bv).sum(axis=-1, keepdims=True)
+    cross = pv[..., _YZX] * bv[..., _ZXY] - pv[..., _ZXY] * bv[..., _YZX]
+    out[..., :3] = pw * bv + bw * pv + cross
+    return out
 
 
 def root_relative(points: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray) -> np.ndarray:
     """(..., P, 3) world points -> relative to the root, in the root's heading frame."""
-    w, x, y, z = np.moveaxis(np.asarray(root_quat, float), -1, 0)
+    q = np.asarray(root_quat, float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     yaw = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))  # heading of the x axis
     c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
     d = points - root_pos[..., None, :]
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]],
-                    axis=-1)
+    out = np.empty(d.shape)
+    out[..., 0] = c * d[..., 0] + s * d[..., 1]
+    out[..., 1] = -s * d[..., 0] + c * d[..., 1]
+    out[..., 2] = d[..., 2]
+    return out
 
 
 def ground_truth_arrays(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray):

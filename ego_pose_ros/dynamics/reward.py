@@ -44,23 +44,53 @@ class RewardWeights:
 def rotation_angle(a_xyzw: np.ndarray, b_xyzw: np.ndarray) -> np.ndarray:
     """Angle (rad) of the rotation between unit quaternions a and b (..., 4): the relative
     rotation a^-1 b has scalar part <a, b>, so the angle is 2 acos |<a, b>|."""
-    dot = np.abs(np.sum(np.asarray(a_xyzw) * np.asarray(b_xyzw), axis=-1))
+    dot = np.abs((np.asarray(a_xyzw) * np.asarray(b_xyzw)).sum(axis=-1))
     return 2.0 * np.arccos(np.minimum(dot, 1.0))
+
+
+_XYZW = np.array([1, 2, 3, 0])
+
+
+def _squared_norm(a, b, axes: int) -> np.ndarray:
+    """|a - b|^2 over the last ``axes`` axes."""
+    d = np.subtract(a, b)
+    d = d * d
+    return d.reshape(*d.shape[:d.ndim - axes], -1).sum(axis=-1)
+
+
+def reward_term_arrays(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang, ang_hat,
+                       root_quat_wxyz, root_quat_hat_wxyz, root_pos,
+                       root_pos_hat) -> dict[str, np.ndarray]:
+    """The five terms of N samples at once, each (N,): ``local_quat`` (N, B-1, 4) x y z w,
+    ``ee`` (N, E, 3), ``lin`` and ``ang`` (N, 3), ``root_quat_wxyz`` (N, 4), ``root_pos``
+    (N, 3), and the same shapes for the ground truth."""
+    pose = rotation_angle(local_quat, local_quat_hat)
+    root = rotation_angle(np.asarray(root_quat_wxyz)[..., _XYZW],
+                          np.asarray(root_quat_hat_wxyz)[..., _XYZW])
+    return {
+        "r_p": np.exp(-5.0 * (pose * pose).sum(axis=-1)),
+        "r_e": np.exp(-4.5 * _squared_norm(ee, ee_hat, 2)),
+        "r_rv": np.exp(-_squared_norm(lin, lin_hat, 1) - 0.1 * _squared_norm(ang, ang_hat, 1)),
+        "r_rq": np.exp(-40.0 * root ** 2),
+        "r_rp": np.exp(-45.0 * _squared_norm(root_pos, root_pos_hat, 1)),
+    }
 
 
 def reward_terms(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang, ang_hat,
                  root_quat_wxyz, root_quat_hat_wxyz, root_pos, root_pos_hat) -> dict[str, float]:
-    pose = rotation_angle(local_quat, local_quat_hat)
-    root = rotation_angle(np.asarray(root_quat_wxyz)[[1, 2, 3, 0]],
-                          np.asarray(root_quat_hat_wxyz)[[1, 2, 3, 0]])
-    return {
-        "r_p": float(np.exp(-5.0 * np.sum(pose ** 2))),
-        "r_e": float(np.exp(-4.5 * np.sum((np.asarray(ee) - ee_hat) ** 2))),
-        "r_rv": float(np.exp(-np.sum((np.asarray(lin) - lin_hat) ** 2)
-                             - 0.1 * np.sum((np.asarray(ang) - ang_hat) ** 2))),
-        "r_rq": float(np.exp(-40.0 * float(root) ** 2)),
-        "r_rp": float(np.exp(-45.0 * np.sum((np.asarray(root_pos) - root_pos_hat) ** 2))),
-    }
+    """The five terms of one sample (:func:`reward_term_arrays` of a batch of one)."""
+    args = (local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang, ang_hat,
+            root_quat_wxyz, root_quat_hat_wxyz, root_pos, root_pos_hat)
+    terms = reward_term_arrays(*(np.asarray(a, float)[None] for a in args))
+    return {k: float(v[0]) for k, v in terms.items()}
+
+
+def totals(terms: dict[str, np.ndarray], weights: RewardWeights) -> np.ndarray:
+    """:func:`total` of arrays of terms."""
+    out = 0
+    for k in TERMS:
+        out = out + getattr(weights, k) * terms[k]
+    return out
 
 
 def total(terms: dict[str, float], weights: RewardWeights) -> float:

@@ -28,14 +28,24 @@ class SceneSim:
     30 Hz control step (substeps / physics_hz must be 1/30 s)."""
 
     def __init__(self, objects: list[SceneObject], layout: JointLayout,
-                 physics_hz: float = 150.0, substeps: int = 5):
+                 physics_hz: float = 150.0, substeps: int = 5,
+                 model_from: "SceneSim | None" = None):
+        """``model_from``: a simulation of the same scene whose (read-only) model this one
+        shares, with its own state; building a scene's model costs 16 ms and 2.3 MB, its
+        state 1 ms and 0.6 MB."""
         if abs(substeps / physics_hz - 1 / 30) > 1e-9:
             raise ValueError(f"{substeps} substeps at {physics_hz} Hz make a control step of "
                              f"{substeps / physics_hz:.4f} s; expected 1/30 s")
         self.objects = list(objects)
         self.layout = layout
-        self.model, self.object_layout = build_scene(self.objects)
-        self.model.opt.timestep = 1.0 / physics_hz
+        if model_from is not None:
+            if (model_from.names != self.names or model_from.tracker.substeps != substeps
+                    or model_from.model.opt.timestep != 1.0 / physics_hz):
+                raise ValueError("model_from must simulate the same objects at the same rate")
+            self.model, self.object_layout = model_from.model, model_from.object_layout
+        else:
+            self.model, self.object_layout = build_scene(self.objects)
+            self.model.opt.timestep = 1.0 / physics_hz
         self.tracker = PDTracker(self.model, layout, substeps, servo=True)
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
