@@ -297,7 +297,7 @@ def _run(args: argparse.Namespace) -> int:
             print(json.dumps(finetune(args.bag or default_bag(), args.policy, policy,
                                       log=lambda *_: None)))
         result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
-                     policy=policy)
+                     policy=policy, record_features=args.record_features)
     except (RecordingError, RunError, ValueError) as exc:  # ValueError: CheckpointError
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -477,6 +477,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
                         "run with it")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
+    p.add_argument("--record-features", action="store_true",
+                   help="also record the intermediate features /ego/flow and "
+                        "/ego/kinematic/context (most of the recording's bytes)")
     p.set_defaults(func=_run)
 
     p = verbs.add_parser(

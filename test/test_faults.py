@@ -74,8 +74,8 @@ def test_a_node_killed_mid_run(tmp_path):
     exe = Path(sys.executable).parent / "ego_pose"
     out = tmp_path / "out"
     proc = subprocess.Popen([str(exe), "run", "--bag", str(SAMPLE), "--out", str(out),
-                             "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                             "--no-video", "--record-features"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
         pid = None
@@ -96,4 +96,6 @@ def test_a_node_killed_mid_run(tmp_path):
     assert proc.returncode == 0, stderr  # frames before the kill are a useful estimate
     assert "nodes that did not exit cleanly" in stdout and "kinematic_node" in stdout
     from ego_pose_ros.ros.recording import list_topics
-    assert "/ego/pose/joint_states" in list_topics(out / "estimate.mcap")
+    recorded = list_topics(out / "estimate.mcap")
+    assert "/ego/pose/joint_states" in recorded
+    assert "/ego/flow" in recorded  # --record-features; camera_vio_node outlived the kill

@@ -54,6 +54,18 @@ def test_an_estimate_for_almost_every_image_at_its_stamp(result):
     assert np.isfinite(q).all()
 
 
+def test_the_estimate_records_the_estimates_and_not_the_features(result):
+    from ego_pose_ros.ros.recording import list_topics
+
+    out, _ = result
+    recorded = set(list_topics(out / "estimate.mcap"))
+    assert {"/ego/head/pose", "/ego/kinematic/joint_states", "/ego/kinematic/root",
+            "/ego/pose/joint_states", "/ego/pose/root", "/ego/pose/bodies",
+            "/ego/pose/skeleton", "/diagnostics"} <= recorded, recorded
+    assert any(t.startswith("/ego/objects/") for t in recorded), recorded
+    assert not recorded & set(R.FEATURE_TOPICS)  # only with record_features
+
+
 def test_metrics_json_and_video(result):
     out, summary = result
     metrics = json.loads((out / "metrics.json").read_text())

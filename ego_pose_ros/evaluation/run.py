@@ -3,7 +3,10 @@
 The nodes (camera_vio_node, kinematic_node, object_pose_node, physics_policy_node, recorder,
 bag_player) run as the executables `ros2 run` starts, each in its own process group, on a
 private ROS_DOMAIN_ID with discovery kept on localhost. The recorder writes the estimates
-(/ego/* and /diagnostics) to OUT/estimate.mcap. Where the recording has ground truth, the
+(ESTIMATE_TOPICS: the head pose, the kinematic and physics poses, the objects, /diagnostics)
+to OUT/estimate.mcap; with ``record_features`` also the intermediate features, the flow and the
+regressor's context (FEATURE_TOPICS), which are most of the bytes and cost the recorder two
+more messages a frame. Where the recording has ground truth, the
 estimate is compared with it frame by frame (same image stamps): OUT/metrics.json and a
 table. OUT/estimate.mp4 shows the estimate (left) beside the ground truth (right) from a
 third-person camera, with the objects. Every child is stopped and reaped at the end, on an
@@ -51,6 +54,9 @@ METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
 # its subscribers before the first message, which under load takes up to about a second.
 MATCH_DELAY_S = 1.5
 IN_FLIGHT = 2  # rate 0: images ahead of the graph's output
+ESTIMATE_TOPICS = ("/ego/head/*", "/ego/kinematic/joint_states", "/ego/kinematic/root",
+                   "/ego/objects/*", "/ego/pose/*", "/ego/sim/*", "/diagnostics")
+FEATURE_TOPICS = ("/ego/flow", "/ego/kinematic/context")
 
 
 class RunError(RuntimeError):
@@ -137,7 +143,8 @@ class Graph:
 
 
 def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
-              policy: str | None = None, in_flight: int = IN_FLIGHT) -> dict:
+              policy: str | None = None, in_flight: int = IN_FLIGHT,
+              record_features: bool = False) -> dict:
     from ego_pose_ros.ros.watch import GraphWatch
 
     bag = Path(bag)
@@ -156,8 +163,9 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     codes: dict[str, int] = {}
     t_start = time.monotonic()
     try:
+        recorded = ESTIMATE_TOPICS + (FEATURE_TOPICS if record_features else ())
         graph.start("recorder", "-p", f"output:={estimate_dir}", "-p",
-                    "topics:=/ego/*,/diagnostics")
+                    f"topics:={','.join(recorded)}")
         for name in NODES:
             if name == "physics_policy_node" and policy:
                 graph.start(name, "-p", f"checkpoint:={Path(policy).resolve()}")
@@ -168,8 +176,9 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         missing = watch.wait_for(
             publishers={"/ego/flow": 1, "/ego/kinematic/joint_states": 1,
                         "/ego/pose/joint_states": 1},
-            subscribers={"/ego/flow": 1, "/ego/kinematic/joint_states": 2,
-                         "/ego/kinematic/context": 2, "/ego/pose/joint_states": 2,
+            subscribers={"/ego/flow": 1 + record_features, "/ego/kinematic/joint_states": 2,
+                         "/ego/kinematic/context": 1 + record_features,
+                         "/ego/pose/joint_states": 2,
                          "/ego/head/pose": 2},
             timeout=60.0, alive=lambda: not graph.dead())
         if missing:
@@ -347,13 +356,16 @@ def format_metrics(result: dict) -> str:
 
 
 def run(bag: Path | None, out: Path, rate: float, render: bool = True,
-        policy: str | None = None, in_flight: int = IN_FLIGHT) -> dict:
-    """``policy``: the physics node's checkpoint (None: the shipped one)."""
+        policy: str | None = None, in_flight: int = IN_FLIGHT,
+        record_features: bool = False) -> dict:
+    """``policy``: the physics node's checkpoint (None: the shipped one); ``record_features``:
+    also record /ego/flow and /ego/kinematic/context."""
     bag = Path(bag) if bag else default_bag()
     out = Path(out)
     if policy and not Path(policy).is_file():
         raise RunError(f"{policy}: no such policy checkpoint")
-    live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight)
+    live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight,
+                     record_features=record_features)
     result = evaluate_run(bag, out, live)
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
     write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))
