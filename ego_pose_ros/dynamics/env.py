@@ -22,8 +22,7 @@ import mujoco
 import numpy as np
 
 from ego_pose_ros.dynamics import reward as rw
-from ego_pose_ros.dynamics.observation import (ObjectBatch, ObservationLayout, observation,
-                                               observations)
+from ego_pose_ros.dynamics.observation import ObjectBatch, ObservationLayout, observations
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -141,6 +140,77 @@ def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
 MAX_SCENE_STATES = 8  # per environment; each is 0.6 MB, and another costs 1 ms to make
 
 
+# One control step of one or more EgoPoseEnv at once: the single environment is the batch of
+# one, EgoPoseVectorEnv the batch of its copies, so that both run the same code.
+
+def _state(envs: list["EgoPoseEnv"]):
+    """qpos (N, nq), qvel (N, nv), and the world positions (N, nb, 3) and quaternions
+    (N, nb, 4) of the bodies up to the humanoid's last (they come before the objects')."""
+    L = envs[0].layout
+    nb = int(np.max(L.body_ids)) + 1
+    qpos, qvel = np.empty((len(envs), L.nq)), np.empty((len(envs), L.nv))
+    xpos, xquat = np.empty((len(envs), nb, 3)), np.empty((len(envs), nb, 4))
+    for i, e in enumerate(envs):
+        d = e.sim.data
+        qpos[i], qvel[i] = d.qpos[:L.nq], d.qvel[:L.nv]
+        xpos[i], xquat[i] = d.xpos[:nb], d.xquat[:nb]
+    return qpos, qvel, xpos, xquat
+
+
+def _observations(envs: list["EgoPoseEnv"], qpos, qvel, xpos) -> np.ndarray:
+    """s_t of each environment, (N, dim): its simulated state and its take's frame t + 1."""
+    e0 = envs[0]
+    nxt = [min(e.t + 1, e.ref.num_frames - 1) for e in envs]
+    kin = np.stack([e.ref.kin_qpos[n] for e, n in zip(envs, nxt)])
+    kin_prev = np.stack([e.ref.kin_qpos[n - 1] for e, n in zip(envs, nxt)])
+    kin_vel = np.stack([e.ref.kin_joint_vel[n] for e, n in zip(envs, nxt)])
+    phi = np.stack([e.ref.phi[n] for e, n in zip(envs, nxt)])
+    objects = ObjectBatch.from_lists([e.sim.object_states() for e in envs])
+    return observations(e0.obs_layout, e0.layout, qpos, qvel, xpos[:, e0.layout.body_ids], phi,
+                        objects, kin, kin_prev, kin_vel, FPS)
+
+
+def _terms(envs: list["EgoPoseEnv"], qpos, qvel, xpos, xquat) -> dict[str, np.ndarray]:
+    """The reward terms (each (N,)) of each simulated state against its frame t."""
+    L = envs[0].layout
+    refs = [(e.ref, e.t) for e in envs]
+    gt_q = np.stack([r.gt_qpos[t] for r, t in refs])
+    gt_v = np.stack([r.gt_qvel[t] for r, t in refs])
+    local = local_body_quats(envs[0].sim.model, L, xquat)
+    root_pos, root_quat = L.root_pos(qpos), L.root_quat(qpos)
+    ee = root_relative(xpos[:, L.end_effector_ids], root_pos, root_quat)
+    return rw.reward_term_arrays(
+        local, np.stack([r.gt_local_quat[t] for r, t in refs]), ee,
+        np.stack([r.gt_ee[t] for r, t in refs]), L.root_linvel(qvel), L.root_linvel(gt_v),
+        L.root_angvel(qvel), L.root_angvel(gt_v), root_quat, L.root_quat(gt_q), root_pos,
+        L.root_pos(gt_q))
+
+
+def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
+    """Step every environment with its row of ``actions`` (N, J); (observations, rewards,
+    terminated, truncated, info), each with one row per environment, no reset."""
+    if any(e.ref is None for e in envs):
+        raise RuntimeError("call reset() before step()")
+    L, cfg = envs[0].layout, envs[0].config
+    kin = np.stack([e.ref.kin_qpos[e.t + 1] for e in envs])
+    targets = target_angles(envs[0].variant, L, actions, kin)
+    fell = np.empty(len(envs), bool)
+    for i, e in enumerate(envs):
+        fell[i] = e.sim.step(targets[i])
+        e.t += 1
+    qpos, qvel, xpos, xquat = _state(envs)
+    terms = _terms(envs, qpos, qvel, xpos, xquat)
+    d = L.root_pos(qpos) - np.stack([L.root_pos(e.ref.gt_qpos[e.t]) for e in envs])
+    root_error = np.sqrt((d * d).sum(axis=-1))
+    lost = root_error > cfg.max_root_error_m
+    terminated = fell | lost
+    truncated = ~terminated & np.array([e.t >= e.end for e in envs])
+    info = {"reward_terms": terms, "fell": fell, "lost": lost, "root_error_m": root_error,
+            "frame": np.array([e.t for e in envs])}
+    return (_observations(envs, qpos, qvel, xpos), rw.total(terms, cfg.weights), terminated,
+            truncated, info)
+
+
 class EgoPoseEnv(gym.Env):
     metadata = {"render_modes": []}
     reward_term_names = rw.TERMS
@@ -224,46 +294,23 @@ class EgoPoseEnv(gym.Env):
         return self._observation(), {"take": self.ref.take_id, "frame": start, "init": init}
 
     def _observation(self) -> np.ndarray:
-        ref, t, sim = self.ref, self.t, self.sim
-        nxt = min(t + 1, ref.num_frames - 1)
-        return observation(self.obs_layout, self.layout, sim.data.qpos[:self.layout.nq],
-                           sim.data.qvel[:self.layout.nv], sim.body_pos(), ref.phi[nxt],
-                           sim.object_states(), ref.kin_qpos[nxt], ref.kin_qpos[nxt - 1],
-                           ref.kin_joint_vel[nxt], FPS)
+        qpos, qvel, xpos, _ = _state([self])
+        return _observations([self], qpos, qvel, xpos)[0]
 
     def terms(self) -> dict[str, float]:
         """The reward terms of the simulated state against the ground truth of frame t."""
-        L, ref, t, d = self.layout, self.ref, self.t, self.sim.data
-        qpos, qvel = d.qpos[:L.nq], d.qvel[:L.nv]
-        local = local_body_quats(self.sim.model, L, d.xquat)
-        ee = root_relative(d.xpos[L.end_effector_ids], L.root_pos(qpos), L.root_quat(qpos))
-        g = ref.gt_qpos[t]
-        return rw.reward_terms(local, ref.gt_local_quat[t], ee, ref.gt_ee[t],
-                               L.root_linvel(qvel), L.root_linvel(ref.gt_qvel[t]),
-                               L.root_angvel(qvel), L.root_angvel(ref.gt_qvel[t]),
-                               L.root_quat(qpos), L.root_quat(g), L.root_pos(qpos),
-                               L.root_pos(g))
+        return {k: float(v[0]) for k, v in _terms([self], *_state([self])).items()}
 
     def step(self, action):
-        if self.ref is None:
-            raise RuntimeError("call reset() before step()")
         action = np.asarray(action, float)
         if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
             raise ValueError(f"expected a finite action of shape {self.action_space.shape}, "
                              f"found shape {action.shape}")
-        kin = self.ref.kin_qpos[self.t + 1]
-        fell = self.sim.step(target_angles(self.variant, self.layout, action, kin))
-        self.t += 1
-        terms = self.terms()
-        root_error = float(np.linalg.norm(self.layout.root_pos(self.sim.qpos())
-                                          - self.layout.root_pos(self.ref.gt_qpos[self.t])))
-        lost = root_error > self.config.max_root_error_m
-        terminated = fell or lost
-        truncated = not terminated and self.t >= self.end
-        info = {"reward_terms": terms, "fell": fell, "lost": lost, "root_error_m": root_error,
-                "frame": self.t}
-        return (self._observation(), rw.total(terms, self.config.weights), terminated,
-                truncated, info)
+        obs, reward, terminated, truncated, info = _advance([self], action[None])
+        info = {"reward_terms": {k: float(v[0]) for k, v in info["reward_terms"].items()},
+                "fell": bool(info["fell"][0]), "lost": bool(info["lost"][0]),
+                "root_error_m": float(info["root_error_m"][0]), "frame": self.t}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
 
 class EgoPoseVectorEnv(gym.vector.VectorEnv):
@@ -291,10 +338,6 @@ class EgoPoseVectorEnv(gym.vector.VectorEnv):
         self.single_action_space = env.action_space
         self.observation_space = gym.vector.utils.batch_space(env.observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(env.action_space, num_envs)
-        L = self.layout
-        # every humanoid body comes before the objects' bodies in each scene
-        self._ids = np.asarray(L.body_ids)
-        self._n_bodies = int(self._ids.max()) + 1
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """``seed``: copy i is seeded with seed + i."""
@@ -305,62 +348,13 @@ class EgoPoseVectorEnv(gym.vector.VectorEnv):
             infos.append(info)
         return np.stack(obs), {"reset": infos}
 
-    def _gather(self):
-        L, K, nb = self.layout, self.num_envs, self._n_bodies
-        qpos, qvel = np.empty((K, L.nq)), np.empty((K, L.nv))
-        xpos, xquat = np.empty((K, nb, 3)), np.empty((K, nb, 4))
-        for i, e in enumerate(self.envs):
-            d = e.sim.data
-            qpos[i], qvel[i] = d.qpos[:L.nq], d.qvel[:L.nv]
-            xpos[i], xquat[i] = d.xpos[:nb], d.xquat[:nb]
-        return qpos, qvel, xpos, xquat
-
-    def _observations(self, qpos, qvel, xpos) -> np.ndarray:
-        L = self.layout
-        nxt = [min(e.t + 1, e.ref.num_frames - 1) for e in self.envs]
-        kin = np.stack([e.ref.kin_qpos[n] for e, n in zip(self.envs, nxt)])
-        kin_prev = np.stack([e.ref.kin_qpos[n - 1] for e, n in zip(self.envs, nxt)])
-        kin_vel = np.stack([e.ref.kin_joint_vel[n] for e, n in zip(self.envs, nxt)])
-        phi = np.stack([e.ref.phi[n] for e, n in zip(self.envs, nxt)])
-        objects = ObjectBatch.from_lists([e.sim.object_states() for e in self.envs])
-        return observations(self.obs_layout, L, qpos, qvel, xpos[:, L.body_ids], phi, objects,
-                            kin, kin_prev, kin_vel, FPS)
-
     def step(self, actions):
         L, K = self.layout, self.num_envs
         actions = np.asarray(actions, float)
         if actions.shape != (K, L.num_joints) or not np.all(np.isfinite(actions)):
             raise ValueError(f"expected finite actions of shape {(K, L.num_joints)}, found "
                              f"shape {actions.shape}")
-        if any(e.ref is None for e in self.envs):
-            raise RuntimeError("call reset() before step()")
-        kin = np.stack([e.ref.kin_qpos[e.t + 1] for e in self.envs])
-        targets = target_angles(self.envs[0].variant, L, actions, kin)
-        fell = np.empty(K, bool)
-        for i, e in enumerate(self.envs):
-            fell[i] = e.sim.step(targets[i])
-            e.t += 1
-        qpos, qvel, xpos, xquat = self._gather()
-        refs = [(e.ref, e.t) for e in self.envs]
-        gt_q = np.stack([r.gt_qpos[t] for r, t in refs])
-        gt_v = np.stack([r.gt_qvel[t] for r, t in refs])
-        local = local_body_quats(self.envs[0].sim.model, L, xquat)
-        root_pos, root_quat = L.root_pos(qpos), L.root_quat(qpos)
-        ee = root_relative(xpos[:, L.end_effector_ids], root_pos, root_quat)
-        terms = rw.reward_term_arrays(
-            local, np.stack([r.gt_local_quat[t] for r, t in refs]), ee,
-            np.stack([r.gt_ee[t] for r, t in refs]), L.root_linvel(qvel), L.root_linvel(gt_v),
-            L.root_angvel(qvel), L.root_angvel(gt_v), root_quat, L.root_quat(gt_q), root_pos,
-            L.root_pos(gt_q))
-        rewards = rw.totals(terms, self.config.weights)
-        d = root_pos - L.root_pos(gt_q)
-        root_error = np.sqrt((d * d).sum(axis=-1))
-        lost = root_error > self.config.max_root_error_m
-        terminated = fell | lost
-        truncated = ~terminated & np.array([e.t >= e.end for e in self.envs])
-        obs = self._observations(qpos, qvel, xpos)
-        info = {"reward_terms": terms, "fell": fell, "lost": lost, "root_error_m": root_error,
-                "frame": np.array([e.t for e in self.envs])}
+        obs, rewards, terminated, truncated, info = _advance(self.envs, actions)
         done = terminated | truncated
         if done.any():
             info["final_info"], info["_final_info"] = dict(info), done

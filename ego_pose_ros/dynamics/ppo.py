@@ -226,13 +226,12 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
             done = term | trunc
             buf["obs"][k], buf["act"][k], buf["rew"][k] = obs, a, r
             buf["next_obs"][k] = nobs
-            for i in np.flatnonzero(done):  # the episode's own last observation
-                buf["next_obs"][k, i] = info["final_obs"][i]
             buf["terms"][k], fell = _step_values(info, done, names)
             buf["term"][k], buf["end"][k] = term, done
             ep_ret += r
             ep_len += 1
             for i in np.flatnonzero(done):
+                buf["next_obs"][k, i] = info["final_obs"][i]  # the episode's own last one
                 episodes.append((float(ep_ret[i]), int(ep_len[i]), bool(fell[i])))
                 ep_ret[i], ep_len[i] = 0.0, 0
             obs = nobs

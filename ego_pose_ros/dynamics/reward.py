@@ -85,13 +85,6 @@ def reward_terms(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang, ang_
     return {k: float(v[0]) for k, v in terms.items()}
 
 
-def totals(terms: dict[str, np.ndarray], weights: RewardWeights) -> np.ndarray:
-    """:func:`total` of arrays of terms."""
-    out = 0
-    for k in TERMS:
-        out = out + getattr(weights, k) * terms[k]
-    return out
-
-
-def total(terms: dict[str, float], weights: RewardWeights) -> float:
-    return float(sum(getattr(weights, k) * terms[k] for k in TERMS))
+def total(terms: dict, weights: RewardWeights):
+    """The weighted sum of the terms: of floats, or of arrays term by term."""
+    return sum(getattr(weights, k) * terms[k] for k in TERMS)
