@@ -44,13 +44,13 @@ from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from contextlib import ExitStack
 
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.recording import open_reader
+from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 
 
@@ -92,7 +92,7 @@ def message_class(msgtype: str):
     return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
-class BagPlayer(Node):
+class BagPlayer(PipelineNode):
     def __init__(self):
         super().__init__("bag_player")
         self.params = declare(self, Params)

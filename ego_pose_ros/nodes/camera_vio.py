@@ -33,12 +33,12 @@ from dataclasses import dataclass
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from ego_pose_ros.kinematic.flow import FlowExtractor
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
+from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.ros.sync import PoseBuffer
@@ -60,7 +60,7 @@ class Params:
         return None
 
 
-class CameraVioNode(Node):
+class CameraVioNode(PipelineNode):
     def __init__(self):
         super().__init__("camera_vio_node")
         self.params = declare(self, Params)

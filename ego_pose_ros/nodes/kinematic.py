@@ -28,7 +28,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -37,6 +36,7 @@ from ego_pose_ros.kinematic.evaluate import MeanPoseReference
 from ego_pose_ros.kinematic.infer import KinematicEstimator
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
+from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
 
@@ -54,7 +54,7 @@ class Params:
         return None
 
 
-class KinematicNode(Node):
+class KinematicNode(PipelineNode):
     def __init__(self):
         super().__init__("kinematic_node")
         self.params = declare(self, Params)

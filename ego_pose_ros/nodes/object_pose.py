@@ -26,12 +26,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
 
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
+from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
@@ -50,7 +50,7 @@ class Params:
         return None
 
 
-class ObjectPoseNode(Node):
+class ObjectPoseNode(PipelineNode):
     def __init__(self):
         super().__init__("object_pose_node")
         self.params = declare(self, Params)

@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
-from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -41,6 +40,7 @@ from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import Diagnostics
+from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.scene.objects import SceneObject
@@ -60,7 +60,7 @@ class Params:
         return None
 
 
-class PhysicsPolicyNode(Node):
+class PhysicsPolicyNode(PipelineNode):
     def __init__(self):
         super().__init__("physics_policy_node")
         self.params = declare(self, Params)

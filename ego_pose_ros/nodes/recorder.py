@@ -27,9 +27,9 @@ from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.recording import RecordingWriter, cdr_header_stamp, has_header
 
@@ -54,7 +54,7 @@ def _matches(topic: str, patterns: list[str]) -> bool:
     return any(topic.startswith(p[:-1]) if p.endswith("*") else topic == p for p in patterns)
 
 
-class Recorder(Node):
+class Recorder(PipelineNode):
     def __init__(self):
         super().__init__("recorder")
         self.params = declare(self, Params)

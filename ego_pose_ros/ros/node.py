@@ -1,0 +1,105 @@
+"""The base of every node in the package: rclpy's Node, made cheaper per message.
+
+rclpy's single-threaded executor builds its wait set again, in Python, each time it wakes
+for a message, and walks every entity of the node to do so. Two kinds of entity cost far
+more than they give in a node that reads its parameters once and talks to known QoS:
+
+* Two QoS event handlers per publisher and per subscription (rclpy's default callbacks for
+  an incompatible QoS or type, logged once when such an endpoint appears). Each is a Python
+  waitable in every wait set: in a node with 6 subscriptions and 8 publishers, taking one
+  PoseStamped cost 0.84-0.92 ms of CPU with them and 0.52-0.58 ms without
+  (docs/PERFORMANCE.md). Here endpoints are created without them, and
+  :meth:`PipelineNode.check_endpoints` looks for the same problems once a second from the
+  graph (``rclpy.qos.qos_check_compatible`` on every matched endpoint), logging the same
+  warning once per incompatible endpoint.
+* Seven services (six for parameters, one for type descriptions). They answer only
+  `ros2 param` and type-description queries, so two parameters can leave them out; ``ego_pose
+  run`` does, for the graph it starts and stops itself (``WITHOUT_SERVICES``):
+
+  start_parameter_services (bool, true)        the parameter services (ros2 param)
+  start_type_description_service (bool, true)  rclpy's own parameter for the type
+                                               description service
+"""
+
+from __future__ import annotations
+
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.parameter_service import ParameterService
+from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+# the ROS arguments that start a node without its services (ego_pose run's graph)
+WITHOUT_SERVICES = ("-p", "start_parameter_services:=false",
+                    "-p", "start_type_description_service:=false")
+ENDPOINT_CHECK_PERIOD_S = 1.0
+
+
+def type_name(msg_type) -> str:
+    """sensor_msgs.msg.Image -> 'sensor_msgs/msg/Image' (the graph's spelling)."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+class PipelineNode(Node):
+    def __init__(self, name: str, **kwargs):
+        super().__init__(name, start_parameter_services=False, **kwargs)
+        if self.declare_parameter("start_parameter_services", True).value:
+            self._parameter_service = ParameterService(self)
+        self.incompatible: dict[tuple, str] = {}  # (topic, other node, our side) -> reason
+        self._reported: set[tuple] = set()  # endpoint gids already warned about
+        self._unnamed: set[tuple] = set()  # endpoint gids seen once before their node's name
+        self.create_timer(ENDPOINT_CHECK_PERIOD_S, self.check_endpoints)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        kwargs.setdefault("event_callbacks",
+                          SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        kwargs.setdefault("event_callbacks", PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+
+    def check_endpoints(self) -> None:
+        """Warn once about each endpoint of another node that cannot talk to one of ours: a
+        QoS that does not match, or another message type on the same topic. Only a topic
+        with more endpoints in the graph than have matched ours is looked at closely (a
+        count is a few microseconds, the endpoints' QoS tens)."""
+        ours = self.get_fully_qualified_name()
+        sides = [("subscription", s, s.get_publisher_count, self.count_publishers,
+                  self.get_publishers_info_by_topic) for s in self.subscriptions]
+        sides += [("publisher", p, p.get_subscription_count, self.count_subscribers,
+                   self.get_subscriptions_info_by_topic) for p in self.publishers]
+        for side, endpoint, matched, present, infos in sides:
+            topic = endpoint.topic_name
+            if present(topic) <= matched():
+                continue
+            for info in infos(topic):
+                gid = tuple(info.endpoint_gid)
+                if gid in self._reported:
+                    continue
+                named = not info.node_name.startswith("_NODE_NAME_UNKNOWN")
+                other = f"{info.node_namespace.rstrip('/')}/{info.node_name}" if named else \
+                    "an endpoint without a ROS node name"
+                if other == ours:
+                    continue
+                if not named and gid not in self._unnamed:
+                    self._unnamed.add(gid)  # its node's name may arrive a little later
+                    continue
+                problem = self._problem(side, endpoint, info)
+                if problem:
+                    self._reported.add(gid)
+                    self.incompatible[(topic, other, side)] = problem
+                    self.get_logger().warning(f"{other} on topic '{topic}' cannot talk to our "
+                                              f"{side}: {problem}")
+
+    @staticmethod
+    def _problem(side: str, endpoint, info) -> str | None:
+        msg_type = getattr(endpoint, "msg_type", None)
+        if msg_type is not None and info.topic_type != type_name(msg_type):
+            return f"type {info.topic_type}, ours is {type_name(msg_type)}"
+        pub_qos, sub_qos = ((info.qos_profile, endpoint.qos_profile) if side == "subscription"
+                            else (endpoint.qos_profile, info.qos_profile))
+        compatibility, reason = qos_check_compatible(pub_qos, sub_qos)
+        if compatibility == QoSCompatibility.ERROR:
+            reason = reason.strip().removeprefix("ERROR:").strip().rstrip(";")
+            return f"incompatible QoS, no messages will pass ({reason})"
+        return None
