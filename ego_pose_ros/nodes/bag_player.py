@@ -50,6 +50,7 @@ from contextlib import ExitStack
 
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.recording import open_reader
+from ego_pose_ros.ros.spin import PipelineExecutor
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 
@@ -129,7 +130,7 @@ class BagPlayer(PipelineNode):
             # spin_once returns as soon as an output arrives: a long timeout costs no latency,
             # and a short one would keep the player polling the wait set (a profile showed
             # half of the player's CPU there)
-            rclpy.spin_once(self, timeout_sec=max(0.0, min(0.1, deadline - time.monotonic())))
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.1, deadline - time.monotonic())))
             if time.monotonic() > deadline:
                 self.pace_skips += 1  # the graph dropped one: do not wait for it again
                 self.get_logger().warning("no output for an image within pace_timeout_s",
@@ -200,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         node = BagPlayer()
+        executor = PipelineExecutor()  # spun only while pacing (BagPlayer.pace)
+        executor.add_node(node)
         node.publish_latched()
         node.wait_for_subscribers()
         time.sleep(node.params.start_delay)

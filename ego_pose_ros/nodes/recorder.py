@@ -32,6 +32,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.recording import RecordingWriter, cdr_header_stamp, has_header
+from ego_pose_ros.ros.spin import PipelineExecutor
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         node = Recorder()
-        rclpy.spin(node)
+        executor = PipelineExecutor()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:

@@ -40,14 +40,16 @@ def type_name(msg_type) -> str:
 
 
 class PipelineNode(Node):
-    def __init__(self, name: str, **kwargs):
+    def __init__(self, name: str, check_period_s: float | None = ENDPOINT_CHECK_PERIOD_S,
+                 **kwargs):
         super().__init__(name, start_parameter_services=False, **kwargs)
         if self.declare_parameter("start_parameter_services", True).value:
             self._parameter_service = ParameterService(self)
         self.incompatible: dict[tuple, str] = {}  # (topic, other node, our side) -> reason
         self._reported: set[tuple] = set()  # endpoint gids already warned about
         self._unnamed: set[tuple] = set()  # endpoint gids seen once before their node's name
-        self.create_timer(ENDPOINT_CHECK_PERIOD_S, self.check_endpoints)
+        if check_period_s is not None:
+            self.create_timer(check_period_s, self.check_endpoints)
 
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
         kwargs.setdefault("event_callbacks",
