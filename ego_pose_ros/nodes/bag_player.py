@@ -117,8 +117,9 @@ class BagPlayer(PipelineNode):
         self.outputs_seen = 0
         self.pace_skips = 0
         if self.params.pace_topic:
-            self.create_subscription(message_class(self.params.pace_type),
-                                     self.params.pace_topic, self._on_output, qos.PIPELINE)
+            self.create_subscription(message_class(self.params.pace_type),  # counted only
+                                     self.params.pace_topic, self._on_output, qos.PIPELINE,
+                                     raw=True)
 
     def _on_output(self, _msg) -> None:
         self.outputs_seen += 1

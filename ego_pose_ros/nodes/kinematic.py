@@ -5,7 +5,7 @@ Subscribes:
   /ego/head/pose (geometry_msgs/PoseStamped, world)  [reliable]: the first one received
       places the root at the first frame (the mean training pose's head camera put at the
       VIO camera pose); later ones are not used by PoseReg, which integrates its own
-      velocities, as in the seed
+      velocities, as in the seed, so the subscription is dropped once it has one
 Publishes, stamped with the flow's (= the image's) stamp  [reliable]:
   /ego/kinematic/joint_states (sensor_msgs/JointState: the 54 hinge angles, rad, and
       velocities, rad/s, in the humanoid's order)
@@ -77,7 +77,9 @@ class KinematicNode(PipelineNode):
         self.root_pub = self.create_publisher(PoseStamped, "/ego/kinematic/root", qos.PIPELINE)
         self.context_pub = self.create_publisher(Image, "/ego/kinematic/context", qos.PIPELINE)
         self.create_subscription(Image, "/ego/flow", self.on_flow, qos.PIPELINE)
-        self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.PIPELINE)
+        # the head pose places the start, once; the subscription goes when it has
+        self.head_sub = self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head,
+                                                 qos.PIPELINE)
         self.get_logger().info("kinematic_node ready (PoseReg, "
                                f"{self.estimator.payload['step']} training steps)")
 
@@ -94,6 +96,7 @@ class KinematicNode(PipelineNode):
         start = self.reference.estimate(pos[None], quat[None])[0]
         self.estimator.reset(start)
         self.started = True
+        self.destroy_subscription(self.head_sub)  # taking one a frame costs CPU for nothing
         # flows that came before it (its own message may have been published before this
         # subscription matched) start from this root too: a few frames' head motion
         while self.waiting:

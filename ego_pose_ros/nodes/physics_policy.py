@@ -17,8 +17,9 @@ Parameters:
       zero_residual: plain PD tracking of the kinematic pose (the baseline)
   checkpoint (string, "")  policy checkpoint; empty: the shipped one
 Per kinematic frame: one control step of the simulation (dynamics/policy.py, PolicyRunner).
-Objects enter the simulation where the estimator first puts them. A fall (head below 0.6 m)
-resets the humanoid to the kinematic pose and is counted.
+Objects enter the simulation where the estimator first puts them (an object's pose
+subscription is dropped then). A fall (head below 0.6 m) resets the humanoid to the
+kinematic pose and is counted.
 """
 
 from __future__ import annotations
@@ -114,9 +115,11 @@ class PhysicsPolicyNode(PipelineNode):
         except (ValueError, AttributeError) as exc:
             self.get_logger().warning(f"unreadable /take/info, simulating no objects: {exc}")
             return
+        self.object_subs = {}
         for obj in self.objects:
-            self.create_subscription(PoseStamped, f"/ego/objects/{obj.name}/pose",
-                                     lambda m, n=obj.name: self.on_object(n, m), qos.PIPELINE)
+            self.object_subs[obj.name] = self.create_subscription(
+                PoseStamped, f"/ego/objects/{obj.name}/pose",
+                lambda m, n=obj.name: self.on_object(n, m), qos.PIPELINE)
             self.sim_object_pubs[obj.name] = self.create_publisher(
                 PoseStamped, f"/ego/sim/objects/{obj.name}/pose", qos.PIPELINE)
 
@@ -128,6 +131,8 @@ class PhysicsPolicyNode(PipelineNode):
         except convert.ConversionError as exc:
             self.get_logger().warning(f"malformed pose of {name}: {exc}",
                                       throttle_duration_sec=2.0)
+            return
+        self.destroy_subscription(self.object_subs.pop(name))  # later estimates are not used
 
     def on_joints(self, msg: JointState) -> None:
         try:

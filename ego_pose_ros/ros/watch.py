@@ -13,8 +13,9 @@ from rclpy.parameter import Parameter
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CompressedImage, Image, JointState
 
-from ego_pose_ros.ros import convert, qos
+from ego_pose_ros.ros import qos
 from ego_pose_ros.ros.node import PipelineNode
+from ego_pose_ros.ros.recording import cdr_header_stamp
 
 
 class GraphWatch:
@@ -29,23 +30,24 @@ class GraphWatch:
         self.outputs: dict[int, float] = {}  # image stamp -> wall time of the estimate
         self.inputs: dict[int, float] = {}  # image stamp -> wall time the image arrived
         self.diagnostics: dict[str, dict] = {}
+        # images and estimates only for their stamps: taken as CDR bytes, not deserialised
         self.node.create_subscription(JointState, "/ego/pose/joint_states", self._on_pose,
-                                      qos.RELIABLE)
+                                      qos.RELIABLE, raw=True)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
         for cls, topic in ((Image, "/camera/image_raw"),
                            (CompressedImage, "/camera/image_raw/compressed")):
-            self.node.create_subscription(cls, topic, self._on_image, qos.SENSOR)
+            self.node.create_subscription(cls, topic, self._on_image, qos.SENSOR, raw=True)
 
-    def _on_image(self, msg) -> None:
-        self.inputs.setdefault(convert.stamp_to_ns(msg.header.stamp), time.monotonic())
+    def _on_image(self, raw: bytes) -> None:
+        self.inputs.setdefault(cdr_header_stamp(raw), time.monotonic())
 
     def latencies_ms(self) -> list[float]:
         """Image arrival to estimate arrival, here, for the frames seen at both ends."""
         return [(self.outputs[s] - self.inputs[s]) * 1000.0 for s in self.outputs
                 if s in self.inputs]
 
-    def _on_pose(self, msg: JointState) -> None:
-        self.outputs.setdefault(convert.stamp_to_ns(msg.header.stamp), time.monotonic())
+    def _on_pose(self, raw: bytes) -> None:
+        self.outputs.setdefault(cdr_header_stamp(raw), time.monotonic())
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
