@@ -1,5 +1,5 @@
-"""The package's node base (ros/node.py): no per-endpoint QoS event handlers, a once-a-second
-check that still finds incompatible endpoints, and parameter services that can be left out."""
+"""The package's node base (ros/node.py): no per-endpoint QoS event handlers, and a
+once-a-second check that still finds incompatible endpoints."""
 
 from __future__ import annotations
 
@@ -11,11 +11,10 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.event_handler import EventHandler
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from ego_pose_ros.ros.node import WITHOUT_SERVICES, PipelineNode
+from ego_pose_ros.ros.node import PipelineNode
 from graph import start, stop
 
 RELIABLE = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
@@ -75,42 +74,24 @@ def test_endpoints_carry_no_event_handlers_but_incompatible_ones_are_found(conte
         other.destroy_node()
 
 
-def test_parameter_services_can_be_left_out(contexts):
-    ctx = contexts[0]
-    with_services = PipelineNode("with_services", context=ctx)
-    without = PipelineNode("without", context=ctx, parameter_overrides=[
-        Parameter("start_parameter_services", value=False),
-        Parameter("start_type_description_service", value=False)])
-    try:
-        names = {s.srv_name for s in with_services.services}
-        assert "with_services/get_parameters" in names
-        assert "with_services/get_type_description" in names
-        assert not list(without.services)
-    finally:
-        with_services.destroy_node()
-        without.destroy_node()
-
-
-def test_a_node_executable_started_as_ego_pose_run_does_has_no_services():
+def test_a_node_executable_keeps_its_parameter_services():
+    """`ros2 param` still works on the nodes: their parameter services are rclpy's own."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=18)
     probe = rclpy.create_node("probe", context=ctx)
-    procs = {"kinematic_node": start("kinematic_node", 18),
-             "object_pose_node": start("object_pose_node", 18, *WITHOUT_SERVICES)}
+    proc = start("object_pose_node", 18)
     try:
-        def services(name):
-            if name not in probe.get_node_names():
-                return None
-            return [s for s, _ in probe.get_service_names_and_types_by_node(name, "/")]
+        def services():
+            if "object_pose_node" not in probe.get_node_names():
+                return []
+            return [s for s, _ in probe.get_service_names_and_types_by_node(
+                "object_pose_node", "/")]
 
-        assert _wait_for(lambda: services("kinematic_node"), 60), "kinematic_node never came up"
-        assert "/kinematic_node/get_parameters" in services("kinematic_node")
-        assert _wait_for(lambda: "object_pose_node" in probe.get_node_names(), 60)
-        time.sleep(1.0)  # services, had it any, are announced with the node
-        assert services("object_pose_node") == []
+        assert _wait_for(lambda: "/object_pose_node/get_parameters" in services(), 60), \
+            f"no parameter services: {services()}"
     finally:
-        codes = {n: stop(p) for n, p in procs.items()}
+        code, err = stop(proc)
         probe.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    assert all(code == 0 for code, _ in codes.values()), codes
+    assert code == 0, err

@@ -111,13 +111,9 @@ class Graph:
         return out
 
     def start(self, name: str, *params: str) -> subprocess.Popen:
-        from ego_pose_ros.ros.node import WITHOUT_SERVICES
-
         log = open(self.log_dir / f"{name}.log", "w")
         self.logs[name] = log
-        # nobody asks this graph for its parameters: without the services, every wait set
-        # the nodes build per message is smaller (ros/node.py)
-        args = [executable(name), "--ros-args", *WITHOUT_SERVICES, *params]
+        args = [executable(name)] + (["--ros-args", *params] if params else [])
         proc = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
         self.procs[name] = proc

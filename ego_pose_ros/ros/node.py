@@ -1,36 +1,23 @@
-"""The base of every node in the package: rclpy's Node, made cheaper per message.
+"""The base of every node in the package: rclpy's Node without its per-endpoint QoS event
+handlers.
 
-rclpy's single-threaded executor builds its wait set again, in Python, each time it wakes
-for a message, and walks every entity of the node to do so. Two kinds of entity cost far
-more than they give in a node that reads its parameters once and talks to known QoS:
-
-* Two QoS event handlers per publisher and per subscription (rclpy's default callbacks for
-  an incompatible QoS or type, logged once when such an endpoint appears). Each is a Python
-  waitable in every wait set: in a node with 6 subscriptions and 8 publishers, taking one
-  PoseStamped cost 0.84-0.92 ms of CPU with them and 0.52-0.58 ms without
-  (docs/PERFORMANCE.md). Here endpoints are created without them, and
-  :meth:`PipelineNode.check_endpoints` looks for the same problems once a second from the
-  graph (``rclpy.qos.qos_check_compatible`` on every matched endpoint), logging the same
-  warning once per incompatible endpoint.
-* Seven services (six for parameters, one for type descriptions). They answer only
-  `ros2 param` and type-description queries, so two parameters can leave them out; ``ego_pose
-  run`` does, for the graph it starts and stops itself (``WITHOUT_SERVICES``):
-
-  start_parameter_services (bool, true)        the parameter services (ros2 param)
-  start_type_description_service (bool, true)  rclpy's own parameter for the type
-                                               description service
+rclpy gives every publisher and subscription two event handlers by default (callbacks that
+log an incompatible QoS or an incompatible type once, when such an endpoint appears). Each
+is a Python waitable, and rclpy's single-threaded executor walks every waitable of the node
+each time it wakes for a message: in a node with 6 subscriptions and 8 publishers, taking
+one PoseStamped cost 0.90-0.99 ms of CPU with them and 0.58-0.61 ms without
+(docs/PERFORMANCE.md). Here endpoints are created without them, and
+:meth:`PipelineNode.check_endpoints` looks for the same problems once a second from the graph
+(``rclpy.qos.qos_check_compatible`` on the endpoints of a topic where fewer matched ours than
+the graph has), logging a warning once per incompatible endpoint.
 """
 
 from __future__ import annotations
 
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.parameter_service import ParameterService
 from rclpy.qos import QoSCompatibility, qos_check_compatible
 
-# the ROS arguments that start a node without its services (ego_pose run's graph)
-WITHOUT_SERVICES = ("-p", "start_parameter_services:=false",
-                    "-p", "start_type_description_service:=false")
 ENDPOINT_CHECK_PERIOD_S = 1.0
 
 
@@ -42,9 +29,7 @@ def type_name(msg_type) -> str:
 class PipelineNode(Node):
     def __init__(self, name: str, check_period_s: float | None = ENDPOINT_CHECK_PERIOD_S,
                  **kwargs):
-        super().__init__(name, start_parameter_services=False, **kwargs)
-        if self.declare_parameter("start_parameter_services", True).value:
-            self._parameter_service = ParameterService(self)
+        super().__init__(name, **kwargs)
         self.incompatible: dict[tuple, str] = {}  # (topic, other node, our side) -> reason
         self._reported: set[tuple] = set()  # endpoint gids already warned about
         self._unnamed: set[tuple] = set()  # endpoint gids seen once before their node's name

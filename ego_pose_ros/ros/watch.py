@@ -9,7 +9,6 @@ from __future__ import annotations
 import time
 
 import rclpy
-from rclpy.parameter import Parameter
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CompressedImage, Image, JointState
 
@@ -22,9 +21,7 @@ class GraphWatch:
     def __init__(self, domain: int):
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = PipelineNode("ego_pose_run_watch", context=self.context, parameter_overrides=[
-            Parameter(name, value=False) for name in ("start_parameter_services",
-                                                      "start_type_description_service")])
+        self.node = PipelineNode("ego_pose_run_watch", context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.outputs: dict[int, float] = {}  # image stamp -> wall time of the estimate
