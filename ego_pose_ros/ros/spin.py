@@ -7,10 +7,12 @@ nodes again, enters each handle's context, counts them, builds a new wait set, a
 one callback it then runs in a Task and a coroutine; for a small node taking a few hundred
 messages a second that bookkeeping costs more CPU than the callbacks. This one keeps the
 entity lists and the wait set until its nodes add or remove an entity (rclpy calls the
-executor's ``wake()`` on every create_*/destroy_*), takes every entity
-the wait found ready, and calls the callbacks directly, one per ``spin_once`` as rclpy
-does. Where a node has what the short path does not handle (clients, waitables, guard
-conditions of its own, coroutine callbacks, tasks), it spins on rclpy's own loop instead.
+executor's ``wake()`` on every create_*/destroy_*), takes every entity the wait found ready,
+and calls the callbacks directly, one per ``spin_once`` as rclpy does. Where a node has what
+the short path does not handle (clients, waitables, guard conditions of its own, coroutine
+callbacks, tasks), it spins on rclpy's own loop instead. It uses the executor's internals
+and rclpy's wait set binding as rclpy 7.1 (Jazzy, pinned in requirements.txt) has them;
+test/test_executor.py checks the semantics it keeps.
 """
 
 from __future__ import annotations
@@ -161,8 +163,8 @@ def _serve(srv) -> Callable[[], None]:
 
 
 def spin_node(make: Callable[[], Node], name: str, argv: list[str] | None = None) -> int:
-    """Create the node, spin it on a single-threaded executor until SIGINT or SIGTERM, and
-    shut down; 0 on a normal stop, 2 (with the reason on stderr) when it cannot start."""
+    """Create the node, spin it on a PipelineExecutor until SIGINT or SIGTERM, and shut
+    down; 0 on a normal stop, 2 (with the reason on stderr) when it cannot start."""
     rclpy.init(args=argv)
     node = None
     try:
