@@ -91,6 +91,7 @@ class PhysicsPolicyNode(PipelineNode):
         self.skeleton_pub = self.create_publisher(MarkerArray, "/ego/pose/skeleton",
                                                   qos.PIPELINE)
         self.sim_object_pubs: dict[str, object] = {}
+        self.object_subs: dict[str, object] = {}  # until each object has its first estimate
         self.create_subscription(JointState, "/ego/kinematic/joint_states", self.on_joints,
                                  qos.PIPELINE)
         self.create_subscription(PoseStamped, "/ego/kinematic/root", self.on_root, qos.PIPELINE)
@@ -115,7 +116,6 @@ class PhysicsPolicyNode(PipelineNode):
         except (ValueError, AttributeError) as exc:
             self.get_logger().warning(f"unreadable /take/info, simulating no objects: {exc}")
             return
-        self.object_subs = {}
         for obj in self.objects:
             self.object_subs[obj.name] = self.create_subscription(
                 PoseStamped, f"/ego/objects/{obj.name}/pose",

@@ -25,14 +25,12 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.recording import RecordingWriter, cdr_header_stamp, has_header
-from ego_pose_ros.ros.spin import PipelineExecutor
+from ego_pose_ros.ros.spin import spin_node
 
 
 @dataclass(frozen=True)
@@ -118,29 +116,15 @@ class Recorder(PipelineNode):
         return self.writer.close()
 
 
+def _close(node: Recorder) -> None:
+    path = node.close()
+    total = sum(node.counts.values())
+    print(f"recorder: wrote {total} messages on {len(node.counts)} topics to {path}",
+          file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv)
-    node = None
-    code = 0
-    try:
-        node = Recorder()
-        executor = PipelineExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:
-        print(f"recorder: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            path = node.close()
-            total = sum(node.counts.values())
-            print(f"recorder: wrote {total} messages on {len(node.counts)} topics to {path}",
-                  file=sys.stderr)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_node(Recorder, "recorder", argv, on_stop=_close)
 
 
 if __name__ == "__main__":

@@ -33,22 +33,31 @@ from rclpy.utilities import timeout_sec_to_nsec
 
 
 class _Plan:
-    """What one executor waits on, until an entity is added or removed."""
+    """What one executor waits on, until an entity is added or removed: the handles in wait
+    set order, and for each entity's handle pointer the callable that takes and runs it."""
 
     def __init__(self, executor: "PipelineExecutor"):
         nodes = executor.get_nodes()
-        self.subscriptions = [s for n in nodes for s in n.subscriptions]
-        self.timers = [t for n in nodes for t in n.timers]
-        self.services = [s for n in nodes for s in n.services]
-        callbacks = ([s.callback for s in self.subscriptions] + [t.callback for t in self.timers]
-                     + [s.callback for s in self.services])
+        subscriptions = [s for n in nodes for s in n.subscriptions]
+        timers = [t for n in nodes for t in n.timers]
+        services = [s for n in nodes for s in n.services]
+        callbacks = ([s.callback for s in subscriptions] + [t.callback for t in timers]
+                     + [s.callback for s in services])
         self.simple = not any(list(n.clients) or list(n.waitables) or list(n.guards)
                               for n in nodes) \
             and not any(inspect.iscoroutinefunction(c) for c in callbacks)
-        self.guards = [executor._guard, executor._sigint_gc]
-        self.wait_set = _rclpy.WaitSet(len(self.subscriptions), len(self.guards),
-                                       len(self.timers), 0, len(self.services), 0,
-                                       executor.context.handle)
+        guards = [executor._guard, executor._sigint_gc]
+        self.handles = {"subscription": [s.handle for s in subscriptions],
+                        "guard_condition": [g.handle for g in guards],
+                        "timer": [t.handle for t in timers],
+                        "service": [s.handle for s in services]}
+        # ready entities run timers first, then subscriptions, then services, as rclpy's
+        self.runners = {kind: {e.handle.pointer: make(e) for e in entities}
+                        for kind, entities, make in (("timer", timers, _timer),
+                                                     ("subscription", subscriptions, _take),
+                                                     ("service", services, _serve))}
+        self.wait_set = _rclpy.WaitSet(len(subscriptions), len(guards), len(timers), 0,
+                                       len(services), 0, executor.context.handle)
 
 
 class PipelineExecutor(SingleThreadedExecutor):
@@ -98,15 +107,16 @@ class PipelineExecutor(SingleThreadedExecutor):
     def _wait(self, plan: _Plan, timeout: float) -> None:
         ws = plan.wait_set
         ws.clear_entities()
+        h = plan.handles
         try:
-            for sub in plan.subscriptions:
-                ws.add_subscription(sub.handle)
-            for gc in plan.guards:
-                ws.add_guard_condition(gc.handle)
-            for tmr in plan.timers:
-                ws.add_timer(tmr.handle)
-            for srv in plan.services:
-                ws.add_service(srv.handle)
+            for handle in h["subscription"]:
+                ws.add_subscription(handle)
+            for handle in h["guard_condition"]:
+                ws.add_guard_condition(handle)
+            for handle in h["timer"]:
+                ws.add_timer(handle)
+            for handle in h["service"]:
+                ws.add_service(handle)
         except InvalidHandle:  # destroyed since the plan was made
             self._plan = None
             return
@@ -116,12 +126,8 @@ class PipelineExecutor(SingleThreadedExecutor):
             return
         if not self.context.ok():
             raise ExternalShutdownException()
-        timers = set(ws.get_ready_entities("timer"))
-        subs = set(ws.get_ready_entities("subscription"))
-        services = set(ws.get_ready_entities("service"))
-        self._ready.extend(_timer(t) for t in plan.timers if t.handle.pointer in timers)
-        self._ready.extend(_take(s) for s in plan.subscriptions if s.handle.pointer in subs)
-        self._ready.extend(_serve(s) for s in plan.services if s.handle.pointer in services)
+        for kind, runners in plan.runners.items():
+            self._ready.extend(runners[p] for p in ws.get_ready_entities(kind))
 
 
 def _timer(tmr) -> Callable[[], None]:
@@ -162,9 +168,12 @@ def _serve(srv) -> Callable[[], None]:
     return run
 
 
-def spin_node(make: Callable[[], Node], name: str, argv: list[str] | None = None) -> int:
+def spin_node(make: Callable[[], Node], name: str, argv: list[str] | None = None,
+              on_stop: Callable[[Node], None] | None = None) -> int:
     """Create the node, spin it on a PipelineExecutor until SIGINT or SIGTERM, and shut
-    down; 0 on a normal stop, 2 (with the reason on stderr) when it cannot start."""
+    down; 0 on a normal stop, 2 (with the reason on stderr) when it cannot start or fails.
+    ``on_stop(node)`` runs before the node is destroyed, however it stopped (the recorder
+    closes its recording there)."""
     rclpy.init(args=argv)
     node = None
     try:
@@ -179,6 +188,8 @@ def spin_node(make: Callable[[], Node], name: str, argv: list[str] | None = None
         return 2
     finally:
         if node is not None:
+            if on_stop is not None:
+                on_stop(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
