@@ -5,3 +5,4 @@ camera_vio_node:
     max_vio_gap_s: 0.1
     vio_wait_s: 0.5
     reliable_input: false
+    threads: 1

@@ -3,3 +3,4 @@ object_pose_node:
   ros__parameters:
     passthrough: false
     objects_file: ""
+    threads: 1

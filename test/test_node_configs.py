@@ -60,3 +60,14 @@ def test_physics_node_modes_and_a_missing_checkpoint(tmp_path):
     finally:
         code, err = stop(proc)
     assert code == 0, err
+
+
+def test_library_thread_parameters():
+    """The image and regressor nodes run their libraries on one thread unless told otherwise,
+    and refuse a count below one."""
+    from ego_pose_ros.nodes import camera_vio, kinematic, object_pose
+
+    for module in (camera_vio, kinematic, object_pose):
+        assert module.Params().threads == 1
+        assert module.Params().validate() is None
+        assert module.Params(threads=0).validate() == "threads must be >= 1, found 0"

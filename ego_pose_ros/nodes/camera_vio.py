@@ -19,6 +19,8 @@ Parameters:
                               sensor-data QoS: for replaying a recording with a player that
                               publishes reliable (``ego_pose run``), so no frame is lost;
                               a best-effort camera driver does not match it
+  threads (int, 1)            OpenCV threads (decoding and flow of one small image: one is
+                              fastest, docs/PERFORMANCE.md)
 Images are processed in stamp order; an image older than the last one processed, or one
 whose VIO never arrives, is skipped with a warning. A malformed message is counted, logged
 and skipped; the node keeps running.
@@ -30,6 +32,7 @@ import sys
 from collections import deque
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
@@ -50,8 +53,11 @@ class Params:
     max_vio_gap_s: float = 0.1
     vio_wait_s: float = 0.5
     reliable_input: bool = False
+    threads: int = 1
 
     def validate(self) -> str | None:
+        if self.threads < 1:
+            return f"threads must be >= 1, found {self.threads}"
         if self.flow_cell < 1:
             return f"flow_cell must be >= 1 pixel, found {self.flow_cell}"
         if self.max_vio_gap_s <= 0.0 or self.vio_wait_s < 0.0:
@@ -64,6 +70,7 @@ class CameraVioNode(PipelineNode):
     def __init__(self):
         super().__init__("camera_vio_node")
         self.params = declare(self, Params)
+        cv2.setNumThreads(self.params.threads)
         self.flow = FlowExtractor(self.params.flow_cell)
         self.vio = PoseBuffer()
         self.waiting: deque = deque()  # (stamp_ns, frame_id, rgb) waiting for their VIO

@@ -15,6 +15,8 @@ Publishes, stamped with the image's stamp  [reliable]:
 Parameters:
   passthrough (bool, false)  republish the recording's object poses instead of detecting
   objects_file (string, "")  JSON objects, for recordings without /take/info
+  threads (int, 1)           OpenCV threads (decoding and marker detection in one small
+                             image: one is fastest, docs/PERFORMANCE.md)
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
@@ -43,8 +46,11 @@ PENDING = 30  # images or head poses kept while waiting for their partner
 class Params:
     passthrough: bool = False
     objects_file: str = ""
+    threads: int = 1
 
     def validate(self) -> str | None:
+        if self.threads < 1:
+            return f"threads must be >= 1, found {self.threads}"
         if self.objects_file and not Path(self.objects_file).is_file():
             return f"objects_file {self.objects_file!r} does not exist"
         return None
@@ -54,6 +60,7 @@ class ObjectPoseNode(PipelineNode):
     def __init__(self):
         super().__init__("object_pose_node")
         self.params = declare(self, Params)
+        cv2.setNumThreads(self.params.threads)
         self.estimator = None
         self.tracker = None
         self.K = None

@@ -50,7 +50,7 @@ def image_to_rgb(msg: Image | CompressedImage) -> np.ndarray:
         if bgr is None:
             raise ConversionError(f"expected a jpeg or png CompressedImage, could not decode "
                                   f"{data.size} bytes of format {msg.format!r}")
-        return np.ascontiguousarray(bgr[:, :, ::-1])
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     if msg.encoding not in RAW_ENCODINGS:
         raise ConversionError(f"expected an image encoding in {RAW_ENCODINGS}, found "
                               f"{msg.encoding!r}")
@@ -64,7 +64,9 @@ def image_to_rgb(msg: Image | CompressedImage) -> np.ndarray:
     pixels = rows[:, :msg.width * channels].reshape(msg.height, msg.width, channels)
     if msg.encoding == "mono8":
         return np.repeat(pixels, 3, axis=2)
-    return np.ascontiguousarray(pixels[:, :, ::-1] if msg.encoding == "bgr8" else pixels)
+    if msg.encoding == "bgr8":
+        return cv2.cvtColor(pixels, cv2.COLOR_BGR2RGB)
+    return np.ascontiguousarray(pixels)
 
 
 def rgb_to_image(rgb: np.ndarray, stamp_ns: int, frame_id: str) -> Image:
