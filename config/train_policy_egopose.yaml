@@ -25,3 +25,4 @@ root_target: true
 max_root_error_m: 0.5
 checkpoint_every: 10
 threads: 1
+parallel_update: true

@@ -27,4 +27,5 @@ root_target: true
 max_root_error_m: 0.5
 checkpoint_every: 10
 threads: 1
+parallel_update: true
 split_key: cross_subject_split

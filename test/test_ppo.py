@@ -54,6 +54,17 @@ def _mean_return(payload, refs, layout, windows) -> float:
     return total / len(windows)
 
 
+def test_normalising_in_place_gives_the_same_numbers():
+    rng = np.random.default_rng(3)
+    norm = pol.Normaliser(rng.normal(size=7), rng.uniform(0.01, 4.0, 7), clip=2.0)
+    obs = rng.normal(scale=5.0, size=(50, 7))
+    expected = norm(obs)
+    work = obs.copy()
+    assert norm.apply_(work) is work
+    np.testing.assert_array_equal(work, expected)
+    assert np.abs(expected).max() == 2.0  # some were clipped
+
+
 def test_tiny_ppo_run_raises_the_return(sample_refs, layout, tmp_path):
     refs = [TakeReference.load(p) for p in sample_refs[:1]]
     # one 10-step window of the sit take, so that 12k samples give a clear signal
@@ -75,6 +86,28 @@ def test_tiny_ppo_run_raises_the_return(sample_refs, layout, tmp_path):
     assert train_policy(sample_refs[:1], out, cfg2, resume=True,
                         log=lambda *_: None)["iterations"] == 13
     assert pol.load(out)["iteration"] == 13
+
+
+def test_the_parallel_update_trains_the_networks_of_one_thread(sample_refs, tmp_path):
+    """Value and policy updates side by side give the networks, optimiser states and losses
+    of the one-thread update, bit for bit (the first iteration trains the value only)."""
+    base = dict(workers=1, samples_per_iter=512, iterations=2, epochs=2, minibatch=128,
+                value_warmup_iters=1, horizon=10, checkpoint_every=100)
+    runs = {}
+    for name, extra in (("one", dict(threads=1)), ("side", dict(threads=1, parallel_update=True))):
+        out = tmp_path / f"{name}.pt"
+        runs[name] = (train_policy(sample_refs[:1], out, PPOConfig(**base, **extra),
+                                   log=lambda *_: None)["history"], pol.load(out))
+    (h1, p1), (h2, p2) = runs["one"], runs["side"]
+    for net in ("policy", "value"):
+        for key, value in p1[net].items():
+            assert torch.equal(value, p2[net][key]), (net, key)
+    for opt in ("opt_policy", "opt_value"):
+        for k, state in p1[opt]["state"].items():
+            assert all(torch.equal(v, p2[opt]["state"][k][n]) for n, v in state.items())
+    assert [(r["value_loss"], r["policy_loss"], r["clip_fraction"]) for r in h1] == \
+        [(r["value_loss"], r["policy_loss"], r["clip_fraction"]) for r in h2]
+    assert h1[1]["policy_loss"] != 0.0
 
 
 def test_checkpoint_round_trip_and_clear_errors(sample_refs, layout, tmp_path):

@@ -103,6 +103,13 @@ class Normaliser:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return np.clip((obs - self.mean) / self._scale, -self.clip, self.clip)
 
+    def apply_(self, obs: np.ndarray) -> np.ndarray:
+        """The same numbers as calling it, written into ``obs`` (a float64 array) instead of
+        three temporaries: the trainer normalises two 4,096 x 511 batches per iteration."""
+        obs -= self.mean
+        obs /= self._scale
+        return np.clip(obs, -self.clip, self.clip, out=obs)
+
 
 def obs_layout_from(payload: dict) -> ObservationLayout:
     d = payload["obs_layout"]

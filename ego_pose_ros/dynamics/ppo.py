@@ -24,6 +24,7 @@ import multiprocessing as mp
 import os
 import platform
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -89,7 +90,13 @@ class PPOConfig:
     """The kinematic root relative to the simulated one in the state (ObservationLayout)."""
     checkpoint_every: int = 10
     threads: int = 2
-    """torch CPU threads of the main process."""
+    """torch CPU threads of the main process (its update), without ``parallel_update``."""
+    parallel_update: bool = False
+    """Run the value and the policy updates of an iteration side by side on two threads,
+    torch on one thread in each. They share nothing but the samples, so this gives the same
+    networks, bit for bit, as ``threads: 1``, in a little over half the update's time on two
+    cores (docs/PERFORMANCE.md). Not the same bits as ``threads: 2``, whose matrix products
+    split their sums differently."""
     split_key: str = "split"
     """The manifest's split whose train takes `ego_pose train-policy` trains on: ``split`` or
     ``cross_subject_split`` (the held-out subjects are never seen)."""
@@ -303,6 +310,37 @@ def make_payload(cfg: PPOConfig, obs_layout, joint_names, policy_net, value_net,
             **extra}
 
 
+def _value_update(value_net, opt_v, obs, ret, minibatches, max_grad_norm: float) -> float:
+    """One iteration's value-function steps; the sum of their losses."""
+    total = 0.0
+    for idx in minibatches:
+        v_loss = ((value_net(obs[idx]) - ret[idx]) ** 2).mean()
+        opt_v.zero_grad()
+        v_loss.backward()
+        torch.nn.utils.clip_grad_norm_(value_net.parameters(), max_grad_norm)
+        opt_v.step()
+        total += float(v_loss.detach())
+    return total
+
+
+def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv_var: float,
+                   cfg: PPOConfig) -> tuple[float, float]:
+    """One iteration's clipped-surrogate steps; the sums of their losses and clip fractions."""
+    loss_sum, clip_frac = 0.0, 0.0
+    for idx in minibatches:
+        logp = -0.5 * inv_var * ((act[idx] - policy_net(obs[idx])) ** 2).sum(1)
+        ratio = torch.exp(logp - old_logp[idx])
+        surr = torch.min(ratio * adv[idx], ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv[idx])
+        pi_loss = -surr.mean()
+        opt_pi.zero_grad()
+        pi_loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy_net.parameters(), cfg.max_grad_norm)
+        opt_pi.step()
+        loss_sum += float(pi_loss.detach())
+        clip_frac += float(((ratio - 1).abs() > cfg.clip).float().mean())
+    return loss_sum, clip_frac
+
+
 def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
                  log=print, meta: dict | None = None) -> dict:
     """Imitation training (stage 2) over the take references ``ref_paths``."""
@@ -318,7 +356,10 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     checkpoint's users simulate with. ``start_from``: a policy payload whose networks and
     observation statistics the run starts from (fine-tuning)."""
     out = Path(out)
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(1 if cfg.parallel_update else cfg.threads)
+    # the value and the policy updates are independent given the iteration's samples
+    side = ThreadPoolExecutor(1, thread_name_prefix="value_update") if cfg.parallel_update \
+        else None
     torch.manual_seed(cfg.seed)
     probe = make_env()
     layout = probe.layout
@@ -382,9 +423,9 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
             t_collect = time.perf_counter() - t_iter
             norm = pol.Normaliser(stats.mean, stats.var, cfg.obs_clip)
             obs_raw = np.concatenate([b["obs"] for b in batches])
-            obs = torch.tensor(norm(obs_raw.astype(float)), dtype=torch.float32)
-            nxt = torch.tensor(norm(np.concatenate([b["next_obs"] for b in batches])
-                                    .astype(float)), dtype=torch.float32)
+            obs = torch.tensor(norm.apply_(obs_raw.astype(float)), dtype=torch.float32)
+            nxt = torch.tensor(norm.apply_(np.concatenate([b["next_obs"] for b in batches])
+                                           .astype(float)), dtype=torch.float32)
             act = torch.tensor(np.concatenate([b["act"] for b in batches]))
             with torch.no_grad():
                 v, v_next = value_net(obs).numpy(), value_net(nxt).numpy()
@@ -404,29 +445,21 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
             old_logp = -0.5 * inv_var * ((act - old_mean) ** 2).sum(1)
             N = len(adv)
             train_pi = it >= cfg.value_warmup_iters
-            clip_frac, pi_loss_sum, v_loss_sum, steps = 0.0, 0.0, 0.0, 0
-            for _ in range(cfg.epochs):
-                for idx in torch.randperm(N).split(cfg.minibatch):
-                    v_loss = ((value_net(obs[idx]) - ret[idx]) ** 2).mean()
-                    opt_v.zero_grad()
-                    v_loss.backward()
-                    torch.nn.utils.clip_grad_norm_(value_net.parameters(), cfg.max_grad_norm)
-                    opt_v.step()
-                    v_loss_sum += float(v_loss.detach())
-                    if train_pi:
-                        logp = -0.5 * inv_var * ((act[idx] - policy_net(obs[idx])) ** 2).sum(1)
-                        ratio = torch.exp(logp - old_logp[idx])
-                        surr = torch.min(ratio * adv[idx],
-                                         ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv[idx])
-                        pi_loss = -surr.mean()
-                        opt_pi.zero_grad()
-                        pi_loss.backward()
-                        torch.nn.utils.clip_grad_norm_(policy_net.parameters(),
-                                                       cfg.max_grad_norm)
-                        opt_pi.step()
-                        pi_loss_sum += float(pi_loss.detach())
-                        clip_frac += float(((ratio - 1).abs() > cfg.clip).float().mean())
-                    steps += 1
+            # the same minibatches for both networks, drawn as the epochs would draw them
+            perms = [torch.randperm(N) for _ in range(cfg.epochs)]
+            minibatches = [idx for perm in perms for idx in perm.split(cfg.minibatch)]
+            value_job = functools.partial(_value_update, value_net, opt_v, obs, ret,
+                                          minibatches, cfg.max_grad_norm)
+            policy_job = functools.partial(_policy_update, policy_net, opt_pi, obs, act, adv,
+                                           old_logp, minibatches, inv_var, cfg)
+            if side is not None and train_pi:
+                value_future = side.submit(value_job)
+                pi_loss_sum, clip_frac = policy_job()
+                v_loss_sum = value_future.result()
+            else:
+                v_loss_sum = value_job()
+                pi_loss_sum, clip_frac = policy_job() if train_pi else (0.0, 0.0)
+            steps = len(minibatches)
             stats.update(obs_raw.astype(float))
             episodes = [e for b in batches for e in b["episodes"]]
             terms = np.concatenate([b["terms"] for b in batches]).mean(0)
@@ -452,6 +485,8 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                 write_curves(history, out, names)
     finally:
         pool.close()
+        if side is not None:
+            side.shutdown()
     checkpoint()
     write_curves(history, out, names)
     Path(str(out.with_suffix("")) + ".train.json").write_text(json.dumps(

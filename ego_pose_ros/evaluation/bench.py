@@ -10,7 +10,8 @@
   paced on the graph's output (as fast as it keeps up, no frame dropped), and the
   image-to-skeleton latency at 1x (p50, p95);
 - training: PPO samples per second with 1 and 2 rollout workers (rollout only, and with the
-  update), and kinematic training frames per second.
+  update of both networks, as every iteration of a training run but its first few has it),
+  and kinematic training frames per second.
 
 The same measurements run as a plain script: ``python -m ego_pose_ros.evaluation.bench``.
 """
@@ -252,12 +253,13 @@ def training(tmp: Path, iterations: int = 4) -> dict:
     shutil.copytree(samples_dir(), data)
     refs = reference_paths(data, None)
     out = {}
-    # the shipped policy's own settings (epochs, minibatch), fewer iterations; the update
-    # uses every core (the shipped run gave it one, as EgoPose trained beside it)
+    # the shipped policy's own settings (epochs, minibatch, the value and policy updates side
+    # by side), fewer iterations, every one of them with both updates as all but the first
+    # few of a training run are
     shipped = PPOConfig.from_yaml(shipped_config("train_policy.yaml"))
     for workers in (1, 2):
         cfg = replace(shipped, workers=workers, iterations=iterations, checkpoint_every=1000,
-                      max_minutes=60.0, threads=os.cpu_count() or 1)
+                      max_minutes=60.0, value_warmup_iters=0)
         hist = train_policy(refs, tmp / f"ppo{workers}.pt", cfg, log=lambda *_: None)["history"]
         later = hist[1:]  # the first iteration includes starting the workers
         out[f"ppo_{workers}_worker_rollout_samples_per_s"] = round(float(np.median(
