@@ -3,8 +3,9 @@
 Subscribes (sensor-data QoS):
   /camera/image_raw (sensor_msgs/Image: rgb8, bgr8, mono8) and
   /camera/image_raw/compressed (sensor_msgs/CompressedImage: jpeg, png): whichever arrives
-  /camera/camera_info (sensor_msgs/CameraInfo)
   /vio/odometry (nav_msgs/Odometry, world <- camera)
+  (not /camera/camera_info: flow is measured in image pixels and needs no intrinsics; taking
+  one CameraInfo per image only cost the node CPU)
 Publishes, stamped with the image's stamp:
   /ego/flow (sensor_msgs/Image 32FC2: flow from the previous image, pixels, on a grid of
             flow_cell x flow_cell pixel cells; frame head_camera)  [sensor-data QoS]
@@ -36,7 +37,7 @@ import cv2
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from sensor_msgs.msg import CompressedImage, Image
 
 from ego_pose_ros.kinematic.flow import FlowExtractor
 from ego_pose_ros.ros import convert, qos
@@ -75,7 +76,6 @@ class CameraVioNode(PipelineNode):
         self.vio = PoseBuffer()
         self.waiting: deque = deque()  # (stamp_ns, frame_id, rgb) waiting for their VIO
         self.last_image_ns = -1
-        self.camera_K = None
         self.counts = {"images": 0, "published": 0, "skipped": 0, "malformed": 0,
                        "no_vio": 0}
         self.diag = Diagnostics(self)
@@ -85,7 +85,6 @@ class CameraVioNode(PipelineNode):
         self.create_subscription(Image, "/camera/image_raw", self.on_image, sensor)
         self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
                                  self.on_image, sensor)
-        self.create_subscription(CameraInfo, "/camera/camera_info", self.on_info, sensor)
         self.create_subscription(Odometry, "/vio/odometry", self.on_vio, sensor)
         self.create_timer(0.05, self.expire)
 
@@ -94,12 +93,6 @@ class CameraVioNode(PipelineNode):
         self.diag.level, self.diag.message = WARN, f"malformed {what}"
         self.get_logger().warning(f"skipping a malformed {what}: {exc}",
                                   throttle_duration_sec=2.0)
-
-    def on_info(self, msg: CameraInfo) -> None:
-        try:
-            self.camera_K = convert.camera_matrix(msg)
-        except convert.ConversionError as exc:
-            self._malformed("CameraInfo", exc)
 
     def on_vio(self, msg: Odometry) -> None:
         try:
