@@ -32,3 +32,33 @@ def test_marker_poses_match_the_objects(take, per_frame_m):
         p, q = tracker.pose(name)
         assert np.linalg.norm(p - r.objects[name]["position"][-1]) < 0.15, name
         assert abs(np.linalg.norm(q) - 1) < 1e-9 and q[1] == 0.0 and q[2] == 0.0  # upright
+
+
+def test_the_perimeter_bound_keeps_every_marker_the_default_detector_keeps():
+    """The detector skips contours too short to become a kept marker: on every image of the
+    samples it keeps the same markers, with the same corners to the bit, as OpenCV's default
+    (minMarkerPerimeterRate 0.03) followed by the same size filter."""
+    import cv2
+
+    from ego_pose_ros.scene import markers
+
+    checked = 0
+    for take in ("take_0000", "take_0001", "take_0002"):
+        r = read_recording(SAMPLES / take)
+        models = [MarkerModel.from_description(o) for o in r.info["objects"]]
+        fast = MarkerPoseEstimator(models)
+        default = markers._detector()
+        for rgb in r.images:
+            got = fast.detect(rgb)
+            corners, ids, _ = default.detectMarkers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+            want = {} if ids is None else {
+                int(i): c.reshape(4, 2) for c, i in zip(corners, ids.ravel())
+                if int(i) in fast.models and np.linalg.norm(c[0, 0] - c[0, 2])
+                >= markers.MIN_DIAGONAL_PX}
+            assert got.keys() == want.keys()
+            for i in got:
+                np.testing.assert_array_equal(got[i], want[i])
+            checked += len(got)
+    rate = fast.detector.getDetectorParameters().minMarkerPerimeterRate
+    assert rate == pytest.approx(markers.MIN_DIAGONAL_PX / 160) and rate > 0.03
+    assert checked > 100

@@ -23,6 +23,16 @@ from ego_pose_ros.scene.assemble import marker_frame
 from ego_pose_ros.scene.objects import ARUCO_DICTIONARY
 
 MIN_MARKER_PX = 8.0  # smaller detections are too imprecise to use
+MIN_DIAGONAL_PX = 1.4 * MIN_MARKER_PX  # corner 0 to corner 2 of a kept marker
+# The detector drops a candidate whose contour has fewer points than
+# minMarkerPerimeterRate x the image's larger side, before the costly steps (polygon fit,
+# corner refinement, decoding the bits). A kept marker's perimeter is at least twice its
+# diagonal, and its 8-connected contour has at least perimeter / sqrt(2), about 1.4 x the
+# diagonal, points; this bound asks for one diagonal's worth, leaving room for the corner
+# refinement. On the 46,450 images of the samples and bench250 the kept markers came out the
+# same to the bit as with OpenCV's default rate (0.03), in 0.59 instead of 1.59 ms per image
+# (docs/PERFORMANCE.md).
+DEFAULT_PERIMETER_RATE = 0.03
 
 
 @dataclass(frozen=True)
@@ -54,16 +64,26 @@ class MarkerPoseEstimator:
     def __init__(self, models: list[MarkerModel]):
         self.models = {m.marker_id: m for m in models}
         self.detector = _detector()
+        self._side = 0  # the image size the detector's perimeter bound is set for
+
+    def _fit_to(self, side: int) -> None:
+        params = self.detector.getDetectorParameters()
+        params.minMarkerPerimeterRate = max(DEFAULT_PERIMETER_RATE, MIN_DIAGONAL_PX / side)
+        self.detector.setDetectorParameters(params)
+        self._side = side
 
     def detect(self, rgb: np.ndarray) -> dict[int, np.ndarray]:
         """Marker id -> (4, 2) corners, for the known markers that are large enough."""
-        corners, ids, _ = self.detector.detectMarkers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        if max(gray.shape) != self._side:
+            self._fit_to(max(gray.shape))
+        corners, ids, _ = self.detector.detectMarkers(gray)
         out = {}
         if ids is None:
             return out
         for c, i in zip(corners, ids.ravel()):
             c = c.reshape(4, 2)
-            if int(i) in self.models and np.linalg.norm(c[0] - c[2]) >= MIN_MARKER_PX * 1.4:
+            if int(i) in self.models and np.linalg.norm(c[0] - c[2]) >= MIN_DIAGONAL_PX:
                 out[int(i)] = c
         return out
 
