@@ -215,7 +215,7 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
         weights, mean, var, clip, log_std, n = msg
         # float32 weights and statistics; the environments' observations are float64, so
         # numpy promotes the products to float64, casting the weights on every call. That
-        # is what every shipped policy trained with (float32 inputs would be about 4x
+        # is what every shipped policy trained with (float32 inputs would be about 3x
         # faster per batch and move the actions by ~2e-7: docs/PERFORMANCE.md)
         mlp = pol.NumpyMLP(weights, np.float32)
         norm = pol.Normaliser(np.float32(mean), np.float32(var), clip)
