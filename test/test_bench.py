@@ -1,5 +1,5 @@
-"""`ego_pose bench`: the physics and per-stage parts (the graph and training parts are what
-`ego_pose run` and train-policy already test)."""
+"""`ego_pose bench`: the physics, per-stage and training parts (the graph part is what
+`ego_pose run`'s tests already run)."""
 
 from __future__ import annotations
 
@@ -26,3 +26,13 @@ def test_physics_and_stages_report(tmp_path):
     text = B.format_report(report)
     assert "per degree of freedom" in text and "policy_step_ms" in text and "NOT met" in text
     assert "150hz_servo" in text
+
+
+def test_training_rates(tmp_path):
+    """The training part with the shipped PPO settings, both updates in every iteration."""
+    out = B.training(tmp_path, iterations=2)
+    for workers in (1, 2):
+        assert out[f"ppo_{workers}_worker_rollout_samples_per_s"] > \
+            out[f"ppo_{workers}_worker_samples_per_s"] > 0
+    assert out["ppo_samples_per_s"] == out["ppo_2_worker_samples_per_s"]
+    assert out["kinematic_train_frames_per_s"] > 0
