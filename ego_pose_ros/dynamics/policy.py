@@ -74,9 +74,10 @@ class ValueNet(nn.Module):
 class NumpyMLP:
     """The policy mean evaluated with numpy (the rollout workers' and the node's fast path).
 
-    ``dtype``: the weights' precision; float64 at test time (the node, evaluation,
-    fine-tuning's prior). The rollout workers keep float32 weights but feed float64
-    observations, so their products run in float64 too (see ppo._worker)."""
+    ``dtype``: float64 at test time (the node, evaluation, fine-tuning's prior), float32 in
+    the rollout workers, where it is the torch network's own precision and the matrix
+    products take half the time (the observations are float32 too: a float64 input would
+    make numpy cast the weights and multiply in float64)."""
 
     def __init__(self, state_dict: dict, dtype=np.float64):
         keys = sorted({k.rsplit(".", 1)[0] for k in state_dict}, key=lambda k: int(k.split(".")[-1]))

@@ -94,9 +94,9 @@ class PPOConfig:
     parallel_update: bool = False
     """Run the value and the policy updates of an iteration side by side on two threads,
     torch on one thread in each. They share nothing but the samples, so this gives the same
-    networks, bit for bit, as ``threads: 1``, in a little over half the update's time on two
-    cores (docs/PERFORMANCE.md). Not the same bits as ``threads: 2``, whose matrix products
-    split their sums differently."""
+    networks, bit for bit, as ``threads: 1``, in about half its update time on two cores and
+    two thirds of ``threads: 2``'s (docs/PERFORMANCE.md). Not the same bits as ``threads: 2``,
+    whose matrix products split their sums differently."""
     split_key: str = "split"
     """The manifest's split whose train takes `ego_pose train-policy` trains on: ``split`` or
     ``cross_subject_split`` (the held-out subjects are never seen)."""
@@ -213,10 +213,7 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
         if msg is None:
             break
         weights, mean, var, clip, log_std, n = msg
-        # float32 weights and statistics; the environments' observations are float64, so
-        # numpy promotes the products to float64, casting the weights on every call. That
-        # is what every shipped policy trained with (float32 inputs would be about 3x
-        # faster per batch and move the actions by ~2e-7: docs/PERFORMANCE.md)
+        # float32, the torch network's precision (NumpyMLP); the observations are float32
         mlp = pol.NumpyMLP(weights, np.float32)
         norm = pol.Normaliser(np.float32(mean), np.float32(var), clip)
         # time-major while collecting; each environment's steps are made contiguous at the end
