@@ -36,7 +36,6 @@ played (never with loop), 2 when the recording cannot be read.
 
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 from dataclasses import dataclass
@@ -50,9 +49,9 @@ from contextlib import ExitStack
 
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.recording import open_reader
-from ego_pose_ros.ros.spin import PipelineExecutor
-from ego_pose_ros.ros.node import PipelineNode
+from ego_pose_ros.ros.node import PipelineNode, message_class
 from ego_pose_ros.ros.params import declare
+from ego_pose_ros.ros.spin import PipelineExecutor
 
 
 IMAGE_TOPICS = ("/camera/image_raw", "/camera/image_raw/compressed")
@@ -85,12 +84,6 @@ class Params:
         if self.max_in_flight < 1:
             return f"max_in_flight must be >= 1, found {self.max_in_flight}"
         return None
-
-
-def message_class(msgtype: str):
-    """'sensor_msgs/msg/Image' -> the rclpy message class."""
-    package, kind, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 class BagPlayer(PipelineNode):

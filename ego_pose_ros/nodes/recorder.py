@@ -20,14 +20,13 @@ Parameters:
 
 from __future__ import annotations
 
-import importlib
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from ego_pose_ros.ros.node import PipelineNode
+from ego_pose_ros.ros.node import PipelineNode, message_class
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.recording import RecordingWriter, cdr_header_stamp, has_header
 from ego_pose_ros.ros.spin import spin_node
@@ -82,9 +81,8 @@ class Recorder(PipelineNode):
             if topic in self.subscribed or not _matches(topic, self.patterns) or not types:
                 continue
             msgtype = types[0]
-            package, kind, name = msgtype.split("/")
             try:
-                cls = getattr(importlib.import_module(f"{package}.{kind}"), name)
+                cls = message_class(msgtype)
             except (ImportError, AttributeError):
                 self.get_logger().warning(f"cannot record {topic}: no Python type {msgtype}")
                 self.subscribed[topic] = msgtype

@@ -14,6 +14,8 @@ the graph has), logging a warning once per incompatible endpoint.
 
 from __future__ import annotations
 
+import importlib
+
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSCompatibility, qos_check_compatible
@@ -24,6 +26,13 @@ ENDPOINT_CHECK_PERIOD_S = 1.0
 def type_name(msg_type) -> str:
     """sensor_msgs.msg.Image -> 'sensor_msgs/msg/Image' (the graph's spelling)."""
     return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+def message_class(msgtype: str):
+    """'sensor_msgs/msg/Image' -> the rclpy message class (ImportError or AttributeError
+    when this Python has no such type)."""
+    package, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 class PipelineNode(Node):

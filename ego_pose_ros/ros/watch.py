@@ -15,6 +15,7 @@ from sensor_msgs.msg import CompressedImage, Image, JointState
 from ego_pose_ros.ros import qos
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.recording import cdr_header_stamp
+from ego_pose_ros.ros.spin import PipelineExecutor
 
 
 class GraphWatch:
@@ -22,7 +23,7 @@ class GraphWatch:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = PipelineNode("ego_pose_run_watch", context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor = PipelineExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.outputs: dict[int, float] = {}  # image stamp -> wall time of the estimate
         self.inputs: dict[int, float] = {}  # image stamp -> wall time the image arrived

@@ -75,8 +75,9 @@ class MarkerPoseEstimator:
     def detect(self, rgb: np.ndarray) -> dict[int, np.ndarray]:
         """Marker id -> (4, 2) corners, for the known markers that are large enough."""
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-        if max(gray.shape) != self._side:
-            self._fit_to(max(gray.shape))
+        side = max(gray.shape)
+        if side != self._side:
+            self._fit_to(side)
         corners, ids, _ = self.detector.detectMarkers(gray)
         out = {}
         if ids is None:
