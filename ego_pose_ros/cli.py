@@ -79,13 +79,45 @@ def _build_humanoid(args: argparse.Namespace) -> int:
         if current != xml:
             print(f"{out} is out of date: run `ego_pose build-humanoid`", file=sys.stderr)
             return 1
-        print(f"{out} is up to date")
+        if not args.json:
+            print(f"{out} is up to date")
+            return 0
+        report = {"file": str(out), "up_to_date": True, **_physics_check(load_model(out))}
+        print(json.dumps(report, indent=2))
         return 0
     write_text_atomic(out, xml)
     model = load_model(out)
     print(f"wrote {out}: {model.nbody - 1} bodies, nq {model.nq}, nv {model.nv}, "
           f"{model.nu} actuators, mass {model.body_mass.sum():.1f} kg")
     return 0
+
+
+def _physics_check(model) -> dict:
+    """Whether the body stands and walks under plain PD (dynamics/standing.py): ``stands_s``
+    for two neutral poses, the T-pose and the shipped walks' mean posture (straight legs), and
+    ``gt_walk_falls``, falls of PD tracking of every shipped walk's own poses."""
+    from ego_pose_ros.dataset.poses import stand_pose
+    from ego_pose_ros.dynamics.standing import stand_seconds, walk_falls
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.humanoid.model import cmu_dir
+    import numpy as np
+
+    from ego_pose_ros.motion.retarget import load_motion
+
+    layout = JointLayout.from_model(model)
+    motions = []
+    for path in sorted(cmu_dir().glob("*.bvh")):
+        m = load_motion(path, model).motion
+        motions.append((path.stem, m.qpos, m.qvel))
+    walk_mean = np.concatenate([layout.joint_angles(q) for _, q, _ in motions])
+    poses = {"t_pose": stand_pose(layout, np.zeros((1, layout.num_joints))),
+             "walk_mean": stand_pose(layout, walk_mean)}
+    stands = {k: stand_seconds(layout, a) for k, a in poses.items()}
+    falls = walk_falls(layout, motions)
+    return {"stands_s": min(stands.values()), "stands_s_per_pose": stands,
+            "gt_walk_falls": falls.falls, "gt_walk_seconds": round(falls.seconds, 2),
+            "gt_walk_falls_per_6s": round(falls.per_6s, 3),
+            "gt_walk_falls_per_clip": falls.per_motion}
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -499,6 +531,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="where to write (default: the packaged model)")
     p.add_argument("--check", action="store_true",
                    help="only check that the file is up to date (exit 1 if not)")
+    p.add_argument("--json", action="store_true",
+                   help="with --check: also measure the physics and print one JSON object: "
+                        "stands_s (how long a neutral pose stands under PD at its own pose, "
+                        "capped at 10) and gt_walk_falls (falls of PD tracking of the shipped "
+                        "walks' own poses)")
     p.set_defaults(func=_build_humanoid)
     return parser
 

@@ -81,6 +81,16 @@ def test_build_humanoid_check_says_up_to_date():
     assert "up to date" in out.stdout
 
 
+def test_build_humanoid_check_json_measures_standing_and_walk_falls():
+    out = run("build-humanoid", "--check", "--json")
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["up_to_date"] and report["stands_s"] == 10.0
+    assert len(report["gt_walk_falls_per_clip"]) == len(list(cmu_dir().glob("*.bvh")))
+    assert report["gt_walk_falls"] == sum(report["gt_walk_falls_per_clip"].values())
+    assert 80.0 < report["gt_walk_seconds"] < 95.0
+
+
 def test_ros2_run_location_holds_a_working_executable():
     assert ROS2_RUN_EXE.is_file() and os.access(ROS2_RUN_EXE, os.X_OK)
     out = run("--help", exe=ROS2_RUN_EXE)

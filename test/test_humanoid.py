@@ -54,10 +54,10 @@ def test_every_hinge_is_limited_and_actuated_with_design_gains(model, layout):
     assert np.all(layout.joint_range[:, 0] < layout.joint_range[:, 1])
     assert np.all(model.jnt_limited[1:])
     gains = dict(zip(layout.joint_names, zip(layout.kp, layout.kd)))
-    assert gains["r_thigh_y"] == (250.0, 25.0)  # 500/50 x 0.5
-    assert gains["abdomen_x"] == (500.0, 50.0)
-    assert gains["l_forearm_z"] == (150.0, 15.0)
-    assert gains["head_z"] == (50.0, 5.0)
+    assert gains["r_thigh_y"] == (1000.0, 100.0)  # 500/50 x 2
+    assert gains["abdomen_x"] == (2000.0, 200.0)
+    assert gains["l_forearm_z"] == (600.0, 60.0)
+    assert gains["head_z"] == (200.0, 20.0)
     np.testing.assert_allclose(layout.torque_limit, layout.kp * spec.TORQUE_LIMIT_RAD)
     # human limits: the knee bends one way, the hip flexes far forward, not far back
     rng = dict(zip(layout.joint_names, np.degrees(layout.joint_range)))

@@ -71,9 +71,11 @@ class SceneSim:
             d.qvel[dof:dof + 6] = 0.0
         self.tracker.reset(qpos, qvel)
 
-    def step(self, target_angles: np.ndarray) -> bool:
-        """One control step of PD tracking; True when the humanoid has fallen."""
-        self.tracker.step(target_angles)
+    def step(self, target_angles: np.ndarray, target_velocities: np.ndarray | None = None
+             ) -> bool:
+        """One control step of PD tracking (``target_velocities``: optional velocity
+        feed-forward); True when the humanoid has fallen."""
+        self.tracker.step(target_angles, target_velocities)
         mujoco.mj_kinematics(self.model, self.data)
         return self.tracker.fallen()
 

@@ -18,8 +18,13 @@ Limits are human ranges of motion (degrees, about the rest-pose axes, right side
 mirrors x and z). They are what the physics enforces; mocap that exceeds them is reported by
 ``ego_pose inspect-motion``, not clipped.
 
-Gains are the EgoPose humanoid's per-group kp/kd with its x0.5 multiplier (DESIGN.md
-section 6), collars taking the shoulder-arm group. Torque limits are kp * TORQUE_LIMIT_RAD.
+Gains are the EgoPose humanoid's per-group kp/kd ratios (DESIGN.md section 6), collars taking
+the shoulder-arm group, with a x2 multiplier instead of EgoPose's x0.5. At x0.5 the two ankles
+give 400 N m/rad against the m g h of about 670 N m/rad of a 70 kg body whose centre of mass
+stands 0.97 m high, and a neutral stance under PD at its own pose fell forward in 1.5-2.1 s; at
+x1 and x1.5 it still fell in 1.7-2.6 s; at x2 both neutral poses (the T-pose and the walks'
+mean posture, straight legs) stand 10 s (``ego_pose build-humanoid --check --json``:
+``stands_s``). Torque limits are kp * TORQUE_LIMIT_RAD.
 
 Masses follow de Leva (1996) segment fractions of a 70 kg adult: head+neck 6.94 %, upper /
 middle / lower trunk 15.96 / 16.33 / 11.17 %, upper arm 2.71 %, forearm 1.62 %, hand 0.61 %,
@@ -36,7 +41,7 @@ import numpy as np
 BVH_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 BVH_UNITS_TO_M = 0.01
 TOTAL_MASS_KG = 70.0
-PD_GAIN_MULTIPLIER = 0.5
+PD_GAIN_MULTIPLIER = 2.0  # see the module docstring: x0.5 (EgoPose's) cannot stand
 TORQUE_LIMIT_RAD = 0.8  # torque limit = kp * this angle error
 PHYSICS_TIMESTEP_S = 1.0 / 450.0
 CONTROL_SUBSTEPS = 15  # 15 x 1/450 s = one 30 Hz control step

@@ -26,72 +26,72 @@
       <camera name="third_person" mode="trackcom" pos="2.6 -2.6 0.9" xyaxes="0.7071 0.7071 0 -0.17 0.17 0.97" />
       <geom name="pelvis_geom" type="capsule" size="0.09" fromto="0 -0.07 0.05 0 0.07 0.05" mass="7.819" />
       <body name="abdomen" pos="-0.0073152 0 0.206881">
-        <joint name="abdomen_y" axis="0 1 0" range="-0.52359878 0.78539816" damping="50" />
-        <joint name="abdomen_x" axis="1 0 0" range="-0.52359878 0.52359878" damping="50" />
-        <joint name="abdomen_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="50" />
+        <joint name="abdomen_y" axis="0 1 0" range="-0.52359878 0.78539816" damping="200" />
+        <joint name="abdomen_x" axis="1 0 0" range="-0.52359878 0.52359878" damping="200" />
+        <joint name="abdomen_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="200" />
         <geom name="abdomen_geom" type="capsule" size="0.085" fromto="0 -0.07 0.06 0 0.07 0.06" mass="11.431" />
         <body name="chest" pos="-0.0048768 0 0.117043">
-          <joint name="chest_y" axis="0 1 0" range="-0.52359878 0.78539816" damping="50" />
-          <joint name="chest_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="50" />
-          <joint name="chest_x" axis="1 0 0" range="-0.52359878 0.52359878" damping="50" />
+          <joint name="chest_y" axis="0 1 0" range="-0.52359878 0.78539816" damping="200" />
+          <joint name="chest_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="200" />
+          <joint name="chest_x" axis="1 0 0" range="-0.52359878 0.52359878" damping="200" />
           <geom name="chest_geom" type="capsule" size="0.1" fromto="0 -0.08 0.12 0 0.08 0.12" mass="9.772" />
           <body name="neck" pos="-0.0219456 0 0.221894">
-            <joint name="neck_z" axis="0 0 1" range="-1.2217305 1.2217305" damping="5" />
-            <joint name="neck_y" axis="0 1 0" range="-0.87266463 1.0471976" damping="5" />
-            <joint name="neck_x" axis="1 0 0" range="-0.78539816 0.78539816" damping="5" />
+            <joint name="neck_z" axis="0 0 1" range="-1.2217305 1.2217305" damping="20" />
+            <joint name="neck_y" axis="0 1 0" range="-0.87266463 1.0471976" damping="20" />
+            <joint name="neck_x" axis="1 0 0" range="-0.78539816 0.78539816" damping="20" />
             <geom name="neck_geom" type="capsule" size="0.05" fromto="0.00424524 -0.00084904801 0.024622288 0.0037015199 -0.00074030398 0.021468724" mass="1.05" />
             <body name="head" pos="0.012192 -0.0024384 0.0707133">
-              <joint name="head_y" axis="0 1 0" range="-0.78539816 0.78539816" damping="5" />
-              <joint name="head_z" axis="0 0 1" range="-1.0471976 1.0471976" damping="5" />
-              <joint name="head_x" axis="1 0 0" range="-0.6981317 0.6981317" damping="5" />
+              <joint name="head_y" axis="0 1 0" range="-0.78539816 0.78539816" damping="20" />
+              <joint name="head_z" axis="0 0 1" range="-1.0471976 1.0471976" damping="20" />
+              <joint name="head_x" axis="1 0 0" range="-0.6981317 0.6981317" damping="20" />
               <geom name="head_geom" type="sphere" size="0.095" pos="0.02 0 0.09" mass="3.808" />
               <camera name="head_camera" pos="0.12 0 0.11" xyaxes="0 -1 0 0.25881905 0 0.96592583" fovy="80" />
               <site name="head_camera" pos="0.12 0 0.11" quat="-0.43045933 0.56098553 -0.56098553 0.43045933" size="0.01" />
             </body>
           </body>
           <body name="r_collar" pos="-0.048768 -0.0268224 0.192634">
-            <joint name="r_collar_z" axis="0 0 1" range="-0.34906585 0.34906585" damping="20" />
-            <joint name="r_collar_y" axis="0 1 0" range="-0.34906585 0.34906585" damping="20" />
-            <joint name="r_collar_x" axis="1 0 0" range="-0.34906585 0.34906585" damping="20" />
+            <joint name="r_collar_z" axis="0 0 1" range="-0.34906585 0.34906585" damping="80" />
+            <joint name="r_collar_y" axis="0 1 0" range="-0.34906585 0.34906585" damping="80" />
+            <joint name="r_collar_x" axis="1 0 0" range="-0.34906585 0.34906585" damping="80" />
             <geom name="r_collar_geom" type="capsule" size="0.04" fromto="0.0032117256 -0.019270354 -0.0042823228 0.0082069488 -0.049241693 -0.010942654" mass="0.7" />
             <body name="r_upper_arm" pos="0.0146304 -0.0877824 -0.0195073">
-              <joint name="r_upper_arm_z" axis="0 0 1" range="-1.0471976 2.268928" damping="20" />
-              <joint name="r_upper_arm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="20" />
-              <joint name="r_upper_arm_x" axis="1 0 0" range="-1.5707963 2.3561945" damping="20" />
+              <joint name="r_upper_arm_z" axis="0 0 1" range="-1.0471976 2.268928" damping="80" />
+              <joint name="r_upper_arm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="80" />
+              <joint name="r_upper_arm_x" axis="1 0 0" range="-1.5707963 2.3561945" damping="80" />
               <geom name="r_upper_arm_geom" type="capsule" size="0.045" fromto="0.00038868807 -0.022455248 -0.0013640905 0.0040994239 -0.2368315 -0.014386819" mass="1.897" />
               <body name="r_forearm" pos="0.0048768 -0.281742 -0.017115">
-                <joint name="r_forearm_z" axis="0 0 1" range="-0.087266463 2.6179939" damping="15" />
-                <joint name="r_forearm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="15" />
-                <joint name="r_forearm_x" axis="1 0 0" range="-0.78539816 0.78539816" damping="15" />
+                <joint name="r_forearm_z" axis="0 0 1" range="-0.087266463 2.6179939" damping="60" />
+                <joint name="r_forearm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="60" />
+                <joint name="r_forearm_x" axis="1 0 0" range="-0.78539816 0.78539816" damping="60" />
                 <geom name="r_forearm_geom" type="capsule" size="0.038" fromto="0.0056734425 -0.018122561 0.00062035546 0.059366715 -0.18963388 0.0064913791" mass="1.134" />
                 <body name="r_hand" pos="0.0707136 -0.225879 0.00773209">
-                  <joint name="r_hand_z" axis="0 0 1" range="-1.3962634 1.3962634" damping="5" />
-                  <joint name="r_hand_x" axis="1 0 0" range="-0.6981317 0.6981317" damping="5" />
-                  <joint name="r_hand_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="5" />
+                  <joint name="r_hand_z" axis="0 0 1" range="-1.3962634 1.3962634" damping="20" />
+                  <joint name="r_hand_x" axis="1 0 0" range="-0.6981317 0.6981317" damping="20" />
+                  <joint name="r_hand_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="20" />
                   <geom name="r_hand_geom" type="capsule" size="0.035" fromto="0.0066351433 -0.016029526 0.002297643 0.020867313 -0.050412348 0.0072260139" mass="0.427" />
                 </body>
               </body>
             </body>
           </body>
           <body name="l_collar" pos="-0.048768 0.0268224 0.192634">
-            <joint name="l_collar_z" axis="0 0 1" range="-0.34906585 0.34906585" damping="20" />
-            <joint name="l_collar_y" axis="0 1 0" range="-0.34906585 0.34906585" damping="20" />
-            <joint name="l_collar_x" axis="1 0 0" range="-0.34906585 0.34906585" damping="20" />
+            <joint name="l_collar_z" axis="0 0 1" range="-0.34906585 0.34906585" damping="80" />
+            <joint name="l_collar_y" axis="0 1 0" range="-0.34906585 0.34906585" damping="80" />
+            <joint name="l_collar_x" axis="1 0 0" range="-0.34906585 0.34906585" damping="80" />
             <geom name="l_collar_geom" type="capsule" size="0.04" fromto="0.0032117256 0.019270354 -0.0042823228 0.0082069488 0.049241693 -0.010942654" mass="0.7" />
             <body name="l_upper_arm" pos="0.0146304 0.0877824 -0.0195073">
-              <joint name="l_upper_arm_z" axis="0 0 1" range="-2.268928 1.0471976" damping="20" />
-              <joint name="l_upper_arm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="20" />
-              <joint name="l_upper_arm_x" axis="1 0 0" range="-2.3561945 1.5707963" damping="20" />
+              <joint name="l_upper_arm_z" axis="0 0 1" range="-2.268928 1.0471976" damping="80" />
+              <joint name="l_upper_arm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="80" />
+              <joint name="l_upper_arm_x" axis="1 0 0" range="-2.3561945 1.5707963" damping="80" />
               <geom name="l_upper_arm_geom" type="capsule" size="0.045" fromto="0.00038868807 0.022455248 -0.0013640905 0.0040994239 0.2368315 -0.014386819" mass="1.897" />
               <body name="l_forearm" pos="0.0048768 0.281742 -0.017115">
-                <joint name="l_forearm_z" axis="0 0 1" range="-2.6179939 0.087266463" damping="15" />
-                <joint name="l_forearm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="15" />
-                <joint name="l_forearm_x" axis="1 0 0" range="-0.78539816 0.78539816" damping="15" />
+                <joint name="l_forearm_z" axis="0 0 1" range="-2.6179939 0.087266463" damping="60" />
+                <joint name="l_forearm_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="60" />
+                <joint name="l_forearm_x" axis="1 0 0" range="-0.78539816 0.78539816" damping="60" />
                 <geom name="l_forearm_geom" type="capsule" size="0.038" fromto="0.0056734425 0.018122561 0.00062035546 0.059366715 0.18963388 0.0064913791" mass="1.134" />
                 <body name="l_hand" pos="0.0707136 0.225879 0.00773209">
-                  <joint name="l_hand_z" axis="0 0 1" range="-1.3962634 1.3962634" damping="5" />
-                  <joint name="l_hand_x" axis="1 0 0" range="-0.6981317 0.6981317" damping="5" />
-                  <joint name="l_hand_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="5" />
+                  <joint name="l_hand_z" axis="0 0 1" range="-1.3962634 1.3962634" damping="20" />
+                  <joint name="l_hand_x" axis="1 0 0" range="-0.6981317 0.6981317" damping="20" />
+                  <joint name="l_hand_y" axis="0 1 0" range="-1.5707963 1.5707963" damping="20" />
                   <geom name="l_hand_geom" type="capsule" size="0.035" fromto="0.0066351433 0.016029526 0.002297643 0.020867313 0.050412348 0.0072260139" mass="0.427" />
                 </body>
               </body>
@@ -100,19 +100,19 @@
         </body>
       </body>
       <body name="r_thigh" pos="-0.0097536 -0.0877824 0.0264397">
-        <joint name="r_thigh_y" axis="0 1 0" range="-2.0943951 0.52359878" damping="25" />
-        <joint name="r_thigh_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="25" />
-        <joint name="r_thigh_x" axis="1 0 0" range="-0.78539816 0.52359878" damping="25" />
+        <joint name="r_thigh_y" axis="0 1 0" range="-2.0943951 0.52359878" damping="100" />
+        <joint name="r_thigh_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="100" />
+        <joint name="r_thigh_x" axis="1 0 0" range="-0.78539816 0.52359878" damping="100" />
         <geom name="r_thigh_geom" type="capsule" size="0.075" fromto="0.0007448849 0 -0.037492601 0.0058254302 0 -0.2932138" mass="9.912" />
         <body name="r_shin" pos="0.0073152 0 -0.368199">
-          <joint name="r_shin_y" axis="0 1 0" range="-0.087266463 2.6179939" damping="25" />
-          <joint name="r_shin_x" axis="1 0 0" range="-0.17453293 0.17453293" damping="25" />
-          <joint name="r_shin_z" axis="0 0 1" range="-0.6981317 0.6981317" damping="25" />
+          <joint name="r_shin_y" axis="0 1 0" range="-0.087266463 2.6179939" damping="100" />
+          <joint name="r_shin_x" axis="1 0 0" range="-0.17453293 0.17453293" damping="100" />
+          <joint name="r_shin_z" axis="0 0 1" range="-0.6981317 0.6981317" damping="100" />
           <geom name="r_shin_geom" type="capsule" size="0.055" fromto="-0.0031012998 0.00044304283 -0.027320975 -0.0450038 0.0064291143 -0.39646205" mass="3.031" />
           <body name="r_foot" pos="-0.0512064 0.0073152 -0.451104">
-            <joint name="r_foot_y" axis="0 1 0" range="-0.43633231 0.95993109" damping="20" />
-            <joint name="r_foot_x" axis="1 0 0" range="-0.61086524 0.61086524" damping="20" />
-            <joint name="r_foot_z" axis="0 0 1" range="-0.61086524 0.61086524" damping="20" />
+            <joint name="r_foot_y" axis="0 1 0" range="-0.43633231 0.95993109" damping="80" />
+            <joint name="r_foot_x" axis="1 0 0" range="-0.61086524 0.61086524" damping="80" />
+            <joint name="r_foot_z" axis="0 0 1" range="-0.61086524 0.61086524" damping="80" />
             <geom name="r_foot_geom" type="box" size="0.105515 0.045 0.03" pos="0.045515 -0.0056105 -0.045" mass="0.959" />
             <site name="r_heel" pos="-0.05 -0.0056105 -0.075" size="0.01" />
             <site name="r_toe" pos="0.14103 -0.0056105 -0.075" size="0.01" />
@@ -120,19 +120,19 @@
         </body>
       </body>
       <body name="l_thigh" pos="-0.0097536 0.0877824 0.0264397">
-        <joint name="l_thigh_y" axis="0 1 0" range="-2.0943951 0.52359878" damping="25" />
-        <joint name="l_thigh_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="25" />
-        <joint name="l_thigh_x" axis="1 0 0" range="-0.52359878 0.78539816" damping="25" />
+        <joint name="l_thigh_y" axis="0 1 0" range="-2.0943951 0.52359878" damping="100" />
+        <joint name="l_thigh_z" axis="0 0 1" range="-0.78539816 0.78539816" damping="100" />
+        <joint name="l_thigh_x" axis="1 0 0" range="-0.52359878 0.78539816" damping="100" />
         <geom name="l_thigh_geom" type="capsule" size="0.075" fromto="0.0007448849 0 -0.037492601 0.0058254302 0 -0.2932138" mass="9.912" />
         <body name="l_shin" pos="0.0073152 0 -0.368199">
-          <joint name="l_shin_y" axis="0 1 0" range="-0.087266463 2.6179939" damping="25" />
-          <joint name="l_shin_x" axis="1 0 0" range="-0.17453293 0.17453293" damping="25" />
-          <joint name="l_shin_z" axis="0 0 1" range="-0.6981317 0.6981317" damping="25" />
+          <joint name="l_shin_y" axis="0 1 0" range="-0.087266463 2.6179939" damping="100" />
+          <joint name="l_shin_x" axis="1 0 0" range="-0.17453293 0.17453293" damping="100" />
+          <joint name="l_shin_z" axis="0 0 1" range="-0.6981317 0.6981317" damping="100" />
           <geom name="l_shin_geom" type="capsule" size="0.055" fromto="-0.0031012998 -0.00044304283 -0.027320975 -0.0450038 -0.0064291143 -0.39646205" mass="3.031" />
           <body name="l_foot" pos="-0.0512064 -0.0073152 -0.451104">
-            <joint name="l_foot_y" axis="0 1 0" range="-0.43633231 0.95993109" damping="20" />
-            <joint name="l_foot_x" axis="1 0 0" range="-0.61086524 0.61086524" damping="20" />
-            <joint name="l_foot_z" axis="0 0 1" range="-0.61086524 0.61086524" damping="20" />
+            <joint name="l_foot_y" axis="0 1 0" range="-0.43633231 0.95993109" damping="80" />
+            <joint name="l_foot_x" axis="1 0 0" range="-0.61086524 0.61086524" damping="80" />
+            <joint name="l_foot_z" axis="0 0 1" range="-0.61086524 0.61086524" damping="80" />
             <geom name="l_foot_geom" type="box" size="0.105515 0.045 0.03" pos="0.045515 0.0056105 -0.045" mass="0.959" />
             <site name="l_heel" pos="-0.05 0.0056105 -0.075" size="0.01" />
             <site name="l_toe" pos="0.14103 0.0056105 -0.075" size="0.01" />
@@ -142,59 +142,59 @@
     </body>
   </worldbody>
   <actuator>
-    <motor name="abdomen_y" joint="abdomen_y" gear="1" ctrlrange="-400 400" user="500 50" />
-    <motor name="abdomen_x" joint="abdomen_x" gear="1" ctrlrange="-400 400" user="500 50" />
-    <motor name="abdomen_z" joint="abdomen_z" gear="1" ctrlrange="-400 400" user="500 50" />
-    <motor name="chest_y" joint="chest_y" gear="1" ctrlrange="-400 400" user="500 50" />
-    <motor name="chest_z" joint="chest_z" gear="1" ctrlrange="-400 400" user="500 50" />
-    <motor name="chest_x" joint="chest_x" gear="1" ctrlrange="-400 400" user="500 50" />
-    <motor name="neck_z" joint="neck_z" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="neck_y" joint="neck_y" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="neck_x" joint="neck_x" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="head_y" joint="head_y" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="head_z" joint="head_z" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="head_x" joint="head_x" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="r_collar_z" joint="r_collar_z" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_collar_y" joint="r_collar_y" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_collar_x" joint="r_collar_x" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_upper_arm_z" joint="r_upper_arm_z" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_upper_arm_y" joint="r_upper_arm_y" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_upper_arm_x" joint="r_upper_arm_x" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_forearm_z" joint="r_forearm_z" gear="1" ctrlrange="-120 120" user="150 15" />
-    <motor name="r_forearm_y" joint="r_forearm_y" gear="1" ctrlrange="-120 120" user="150 15" />
-    <motor name="r_forearm_x" joint="r_forearm_x" gear="1" ctrlrange="-120 120" user="150 15" />
-    <motor name="r_hand_z" joint="r_hand_z" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="r_hand_x" joint="r_hand_x" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="r_hand_y" joint="r_hand_y" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="r_thigh_y" joint="r_thigh_y" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="r_thigh_z" joint="r_thigh_z" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="r_thigh_x" joint="r_thigh_x" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="r_shin_y" joint="r_shin_y" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="r_shin_x" joint="r_shin_x" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="r_shin_z" joint="r_shin_z" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="r_foot_y" joint="r_foot_y" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_foot_x" joint="r_foot_x" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="r_foot_z" joint="r_foot_z" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_collar_z" joint="l_collar_z" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_collar_y" joint="l_collar_y" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_collar_x" joint="l_collar_x" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_upper_arm_z" joint="l_upper_arm_z" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_upper_arm_y" joint="l_upper_arm_y" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_upper_arm_x" joint="l_upper_arm_x" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_forearm_z" joint="l_forearm_z" gear="1" ctrlrange="-120 120" user="150 15" />
-    <motor name="l_forearm_y" joint="l_forearm_y" gear="1" ctrlrange="-120 120" user="150 15" />
-    <motor name="l_forearm_x" joint="l_forearm_x" gear="1" ctrlrange="-120 120" user="150 15" />
-    <motor name="l_hand_z" joint="l_hand_z" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="l_hand_x" joint="l_hand_x" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="l_hand_y" joint="l_hand_y" gear="1" ctrlrange="-40 40" user="50 5" />
-    <motor name="l_thigh_y" joint="l_thigh_y" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="l_thigh_z" joint="l_thigh_z" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="l_thigh_x" joint="l_thigh_x" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="l_shin_y" joint="l_shin_y" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="l_shin_x" joint="l_shin_x" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="l_shin_z" joint="l_shin_z" gear="1" ctrlrange="-200 200" user="250 25" />
-    <motor name="l_foot_y" joint="l_foot_y" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_foot_x" joint="l_foot_x" gear="1" ctrlrange="-160 160" user="200 20" />
-    <motor name="l_foot_z" joint="l_foot_z" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="abdomen_y" joint="abdomen_y" gear="1" ctrlrange="-1600 1600" user="2000 200" />
+    <motor name="abdomen_x" joint="abdomen_x" gear="1" ctrlrange="-1600 1600" user="2000 200" />
+    <motor name="abdomen_z" joint="abdomen_z" gear="1" ctrlrange="-1600 1600" user="2000 200" />
+    <motor name="chest_y" joint="chest_y" gear="1" ctrlrange="-1600 1600" user="2000 200" />
+    <motor name="chest_z" joint="chest_z" gear="1" ctrlrange="-1600 1600" user="2000 200" />
+    <motor name="chest_x" joint="chest_x" gear="1" ctrlrange="-1600 1600" user="2000 200" />
+    <motor name="neck_z" joint="neck_z" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="neck_y" joint="neck_y" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="neck_x" joint="neck_x" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="head_y" joint="head_y" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="head_z" joint="head_z" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="head_x" joint="head_x" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="r_collar_z" joint="r_collar_z" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_collar_y" joint="r_collar_y" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_collar_x" joint="r_collar_x" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_upper_arm_z" joint="r_upper_arm_z" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_upper_arm_y" joint="r_upper_arm_y" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_upper_arm_x" joint="r_upper_arm_x" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_forearm_z" joint="r_forearm_z" gear="1" ctrlrange="-480 480" user="600 60" />
+    <motor name="r_forearm_y" joint="r_forearm_y" gear="1" ctrlrange="-480 480" user="600 60" />
+    <motor name="r_forearm_x" joint="r_forearm_x" gear="1" ctrlrange="-480 480" user="600 60" />
+    <motor name="r_hand_z" joint="r_hand_z" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="r_hand_x" joint="r_hand_x" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="r_hand_y" joint="r_hand_y" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="r_thigh_y" joint="r_thigh_y" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="r_thigh_z" joint="r_thigh_z" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="r_thigh_x" joint="r_thigh_x" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="r_shin_y" joint="r_shin_y" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="r_shin_x" joint="r_shin_x" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="r_shin_z" joint="r_shin_z" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="r_foot_y" joint="r_foot_y" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_foot_x" joint="r_foot_x" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="r_foot_z" joint="r_foot_z" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_collar_z" joint="l_collar_z" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_collar_y" joint="l_collar_y" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_collar_x" joint="l_collar_x" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_upper_arm_z" joint="l_upper_arm_z" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_upper_arm_y" joint="l_upper_arm_y" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_upper_arm_x" joint="l_upper_arm_x" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_forearm_z" joint="l_forearm_z" gear="1" ctrlrange="-480 480" user="600 60" />
+    <motor name="l_forearm_y" joint="l_forearm_y" gear="1" ctrlrange="-480 480" user="600 60" />
+    <motor name="l_forearm_x" joint="l_forearm_x" gear="1" ctrlrange="-480 480" user="600 60" />
+    <motor name="l_hand_z" joint="l_hand_z" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="l_hand_x" joint="l_hand_x" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="l_hand_y" joint="l_hand_y" gear="1" ctrlrange="-160 160" user="200 20" />
+    <motor name="l_thigh_y" joint="l_thigh_y" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="l_thigh_z" joint="l_thigh_z" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="l_thigh_x" joint="l_thigh_x" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="l_shin_y" joint="l_shin_y" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="l_shin_x" joint="l_shin_x" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="l_shin_z" joint="l_shin_z" gear="1" ctrlrange="-800 800" user="1000 100" />
+    <motor name="l_foot_y" joint="l_foot_y" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_foot_x" joint="l_foot_x" gear="1" ctrlrange="-640 640" user="800 80" />
+    <motor name="l_foot_z" joint="l_foot_z" gear="1" ctrlrange="-640 640" user="800 80" />
   </actuator>
 </mujoco>

@@ -1,0 +1,88 @@
+"""Can the body stand and walk under plain PD? Two measurements of the humanoid and its gains.
+
+- :func:`stand_seconds`: a neutral pose (straight legs, the soles on the floor) tracked by PD at
+  its own pose, from rest, until it falls or tilts past ``FALL_TILT_DEG``; capped.
+- :func:`walk_falls`: PD tracking of motions' own true poses (with their joint velocities as
+  feed-forward), reset to the truth after each fall: what a controller with no balance of its
+  own does with ground truth. No residual, no external force.
+
+Both run the policy's simulation (:class:`SceneSim` at the environment's rate, an empty scene),
+so they measure the physics that training and inference use. ``ego_pose build-humanoid --check
+--json`` prints them as ``stands_s`` and ``gt_walk_falls``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ego_pose_ros.dynamics.sim import SceneSim
+from ego_pose_ros.humanoid.layout import JointLayout
+
+FALL_TILT_DEG = 30.0  # a stance this far from upright counts as fallen
+FPS = 30.0
+
+
+def pelvis_tilt_deg(data: mujoco.MjData, pelvis: int) -> float:
+    """Angle (deg) between the pelvis's up axis and the world's."""
+    return float(np.degrees(np.arccos(np.clip(data.xmat[pelvis, 8], -1.0, 1.0))))
+
+
+def on_floor(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray) -> np.ndarray:
+    """The pose moved up or down so that its lowest sole point touches the floor."""
+    q = np.array(qpos, float)
+    data = mujoco.MjData(model)
+    data.qpos[:layout.nq] = q
+    mujoco.mj_kinematics(model, data)
+    q[layout.root_qpos + 2] -= float(data.site_xpos[layout.foot_site_ids, 2].min())
+    return q
+
+
+def stand_seconds(layout: JointLayout, joint_angles: np.ndarray, cap_s: float = 10.0,
+                  physics_hz: float = 150.0, substeps: int = 5) -> float:
+    """How long (s, at most ``cap_s``) the pose with these hinge angles, upright at the
+    origin, stands under PD tracking of itself."""
+    sim = SceneSim([], layout, physics_hz, substeps)
+    q = layout.compose_qpos(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]),
+                            np.asarray(joint_angles, float))
+    sim.reset(on_floor(sim.model, layout, q))
+    pelvis = sim.model.body("pelvis").id
+    steps = int(round(cap_s * FPS))
+    for t in range(steps):
+        if sim.step(joint_angles) or pelvis_tilt_deg(sim.data, pelvis) > FALL_TILT_DEG:
+            return t / FPS
+    return cap_s
+
+
+@dataclass
+class WalkFalls:
+    falls: int  # over all motions
+    seconds: float  # of motion tracked
+    per_motion: dict[str, int]
+
+    @property
+    def per_6s(self) -> float:
+        """Falls per 6 s (a take's length)."""
+        return 6.0 * self.falls / self.seconds if self.seconds else 0.0
+
+
+def walk_falls(layout: JointLayout, motions: list[tuple[str, np.ndarray, np.ndarray]],
+               physics_hz: float = 150.0, substeps: int = 5,
+               feedforward: bool = True) -> WalkFalls:
+    """PD tracking of each (name, qpos (T, nq), qvel (T, nv)) at 30 fps from its first true
+    state; after a fall the humanoid is put back on the truth of that frame."""
+    sim = SceneSim([], layout, physics_hz, substeps)
+    per, frames = {}, 0
+    for name, qpos, qvel in motions:
+        sim.reset(qpos[0], qvel[0])
+        falls = 0
+        for t in range(1, len(qpos)):
+            vel = layout.joint_velocities(qvel[t]) if feedforward else None
+            if sim.step(layout.joint_angles(qpos[t]), vel):
+                falls += 1
+                sim.reset(qpos[t], qvel[t])
+        per[name] = falls
+        frames += len(qpos)
+    return WalkFalls(sum(per.values()), frames / FPS, per)
