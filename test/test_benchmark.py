@@ -37,6 +37,14 @@ def test_every_method_and_table_has_its_numbers(evaluated):
             assert all(row[k] is not None and row[k] >= 0 for k in B.MAIN_KEYS)
             assert row["success"] in (0.0, 0.5, 1.0)
     assert on_disk["poseReg"]["overall"]["fall_resets"] == 0.0
+    assert on_disk["poseReg_vio"]["overall"]["failsafe_resets"] == 0.0
+    # placed on VIO: the regressor's joints, a root that no longer drifts
+    for action in ("sit", "push"):
+        vio, seed = on_disk["poseReg_vio"][action], on_disk["poseReg"][action]
+        assert vio["E_joint"] == pytest.approx(seed["E_joint"])
+        assert vio["E_root"] < seed["E_root"]
+    # PD tracking of the truth itself: its falls are what every other row reads against
+    assert on_disk["ground_truth"]["overall"]["E_root"] >= 0.0
     assert set(on_disk["ablation"]) == {name for name, _ in B.ABLATION_ROWS}
     # the ablation's own rows are the methods' rows on the same takes
     assert on_disk["ablation"]["residual"]["sit"] == on_disk["ours"]["sit"]

@@ -152,12 +152,16 @@ def test_evaluate_kinematic_json_shape(tiny_checkpoint):
     keys = {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe"}
     assert set(result["state_shift"]) == {t["subject"] for t in
                                           load_manifest(data)["takes"]}
-    for name in ("model", "reference"):
+    for name in ("model", "model_vio", "reference"):
         assert set(result[name]) == {"overall", "sit", "push", "avoid", "walk"}
         for row in result[name].values():
             assert set(row) == keys and all(np.isfinite(v) for v in row.values())
     # the reference follows VIO: its root error stays small; the untrained model drifts
     assert result["reference"]["overall"]["E_root"] < 1.0
+    # placed on VIO, the same poses lose the drift: the same joints, a root that follows
+    for action, row in result["model_vio"].items():
+        assert row["E_joint"] == pytest.approx(result["model"][action]["E_joint"])
+        assert row["E_root"] < result["model"][action]["E_root"]
 
 
 def test_the_cross_subject_split_trains_without_the_held_out_subject(tiny_checkpoint, tmp_path,

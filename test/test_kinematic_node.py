@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -15,16 +16,18 @@ from sensor_msgs.msg import Image, JointState  # noqa: E402
 from ego_pose_ros.humanoid.model import load_model  # noqa: E402
 from ego_pose_ros.humanoid.layout import JointLayout  # noqa: E402
 from ego_pose_ros.ros import convert, qos  # noqa: E402
+from ego_pose_ros.dataset.reader import vio_at_images  # noqa: E402
 from ego_pose_ros.ros.recording import read_recording  # noqa: E402
 from graph import Listener, spin_until, start, stop, wait_exit  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0000"
-ROOT_BOUND_M = 3.0  # PoseReg dead-reckons the root: a loose bound over a 6.7 s take
+CAMERA_BOUND_M = 0.01  # anchor vio: each pose's head camera placed over the VIO camera
 
 
 def test_kinematic_pose_for_the_images_with_their_stamps():
     truth = read_recording(SAMPLE, images=False)
-    layout = JointLayout.from_model(load_model())
+    model = load_model()
+    layout = JointLayout.from_model(model)
     domain = 31
     listener = Listener(domain)
     node, executor = listener.node, listener.executor
@@ -60,11 +63,17 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
     stamps = set(truth.image_stamps_ns.tolist())
     assert set(roots) <= stamps and set(joints) <= stamps and set(contexts) <= stamps
     assert len(joints) >= 0.95 * n and len(contexts) >= 0.95 * n
-    k = sorted(roots)[len(roots) // 2]
-    i = int(np.searchsorted(truth.image_stamps_ns, k))
-    pos, quat = roots[k]
-    assert np.isfinite(pos).all() and abs(np.linalg.norm(quat) - 1) < 1e-6
-    assert np.linalg.norm(pos[:2] - truth.gt_root_position[i, :2]) < ROOT_BOUND_M
-    angles, vel = joints[k]
-    assert np.isfinite(angles).all() and np.isfinite(vel).all()
-    assert contexts[k].shape == (1, 128)
+    vio = vio_at_images(truth)
+    data = mujoco.MjData(model)
+    for k in sorted(set(roots) & set(joints))[::20]:
+        i = int(np.searchsorted(truth.image_stamps_ns, k))
+        pos, quat = roots[k]
+        assert np.isfinite(pos).all() and abs(np.linalg.norm(quat) - 1) < 1e-6
+        angles, vel = joints[k]
+        assert np.isfinite(angles).all() and np.isfinite(vel).all()
+        # placed on VIO (anchor vio, the default): its head camera over the VIO camera
+        data.qpos[:] = layout.compose_qpos(pos, quat, angles)
+        mujoco.mj_kinematics(model, data)
+        cam = data.site_xpos[layout.head_camera_site]
+        assert np.linalg.norm(cam[:2] - truth.vio_position[vio[i], :2]) < CAMERA_BOUND_M
+        assert contexts[k].shape == (1, 128)

@@ -45,8 +45,8 @@ def test_zero_residual_runner_is_pd_tracking(refs, layout):
         out = runner.step(ref.kin_qpos[t], ref.kin_joint_vel[t], ref.phi[t], objects)
         fell = sim.step(np.clip(layout.joint_angles(ref.kin_qpos[t]), layout.joint_range[:, 0],
                                 layout.joint_range[:, 1]))
-        assert out.reset == fell
-        if fell:
+        assert out.fell == fell
+        if out.reset:  # a fall, or the fail-safe (its own test below)
             break
         np.testing.assert_allclose(out.qpos, sim.qpos(), atol=1e-9)
         assert out.body_pos.shape == (len(layout.body_ids), 3)
@@ -106,9 +106,35 @@ def test_objects_enter_where_first_estimated(refs):
 
 def test_run_take_with_the_policy(refs, layout, tiny_policy):
     runner = pol.PolicyRunner.from_checkpoint(tiny_policy, layout)
-    qpos, resets = run_take(runner, refs[2], {})
+    qpos, falls, resets = run_take(runner, refs[2], {})
     assert qpos.shape == refs[2].gt_qpos.shape and np.isfinite(qpos).all()
-    assert resets == runner.fall_resets >= 0
+    assert falls == runner.fall_resets >= 0 and resets == runner.failsafe_resets >= 0
+
+
+def test_the_failsafe_resets_a_tilted_body_and_counts_it_apart_from_falls(refs, layout):
+    ref = refs[0]
+    runner = pol.PolicyRunner(None, layout)
+    assert runner.env_config.failsafe.max_tilt_deg == 20.0
+    tilted = ref.kin_qpos[0].copy()
+    half = np.radians(35.0) / 2  # 35 deg about the forward axis: standing, not fallen
+    w, x, y, z = tilted[3:7]
+    tilted[3:7] = [np.cos(half) * w - np.sin(half) * x, np.cos(half) * x + np.sin(half) * w,
+                   np.cos(half) * y - np.sin(half) * z, np.cos(half) * z + np.sin(half) * y]
+    runner.reset(tilted, [])
+    out = runner.step(ref.kin_qpos[1], ref.kin_joint_vel[1], ref.phi[1], [])
+    assert out.reset and not out.fell
+    assert runner.failsafe_resets == 1 and runner.fall_resets == 0
+    np.testing.assert_allclose(out.qpos, ref.kin_qpos[1])
+    # the head camera far from where VIO puts the camera resets too
+    runner.reset(ref.kin_qpos[1], [])
+    far = (ref.vio_position[2] + np.array([1.0, 0.0, 0.0]), ref.vio_quat[2])
+    out = runner.step(ref.kin_qpos[2], ref.kin_joint_vel[2], ref.phi[2], [], far)
+    assert out.reset and runner.failsafe_resets == 2
+    # and tracking the placed kinematic pose next to its own VIO does not
+    runner.reset(ref.kin_qpos[1], [])
+    out = runner.step(ref.kin_qpos[2], ref.kin_joint_vel[2], ref.phi[2], [],
+                      (ref.vio_position[2], ref.vio_quat[2]))
+    assert not out.reset
 
 
 def test_evaluate_policy_cli_json(sample_data, tiny_policy):
@@ -123,7 +149,7 @@ def test_evaluate_policy_cli_json(sample_data, tiny_policy):
         assert set(method) == {"sit", "push", "avoid", "overall"}
         for row in method.values():
             assert set(row) == {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe",
-                                "fall_resets"}
+                                "fall_resets", "failsafe_resets"}
             assert all(np.isfinite(v) for v in row.values())
     bad = subprocess.run([str(exe), "evaluate-policy", "--data", str(sample_data), "--policy",
                           str(sample_data / "manifest.json")], capture_output=True, text=True,

@@ -72,8 +72,9 @@ def test_metrics_json_and_video(result):
     assert set(metrics) == {"push", "overall"}
     for row in metrics.values():
         assert set(row) >= {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "frames_in",
-                            "frames_out", "fall_resets"}
+                            "frames_out", "fall_resets", "failsafe_resets"}
         assert row["E_mpjpe"] < LOOSE_MPJPE_MM and row["fall_resets"] >= 0
+        assert row["failsafe_resets"] >= 0
     assert summary["mode"] == "policy"  # the shipped policy checkpoint
     import imageio_ffmpeg
 

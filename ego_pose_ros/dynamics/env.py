@@ -8,8 +8,10 @@ kinematic pose; the EgoPose baseline: q_d = a_t), clipped to the joint ranges, a
 simulated for one control step (5 x 1/150 s by default, EnvConfig). The reward compares the simulated humanoid with
 the ground truth of frame t+1 (reward.py); ``info["reward_terms"]`` holds the five terms.
 
-Termination: a fall (head under 0.6 m or pelvis under 0.3 m, dynamics/tracking.py), or a
-tracking failure: the root farther than ``max_root_error_m`` from the true root. Truncation:
+Termination: a fall (head under 0.6 m or pelvis under 0.3 m, dynamics/tracking.py), the
+fail-safe (dynamics/failsafe.py: root tilt against the VIO-placed kinematic pose, head camera
+against VIO; the rule that resets a test take), or a tracking failure: the root farther than
+``max_root_error_m`` from the true root. Truncation:
 the window's horizon, or the take's last frame.
 """
 
@@ -22,10 +24,12 @@ import mujoco
 import numpy as np
 
 from ego_pose_ros.dynamics import reward as rw
+from ego_pose_ros.dynamics.failsafe import FailSafe
 from ego_pose_ros.dynamics.observation import ObjectBatch, ObservationLayout, observations
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.placement import anchored, kinematic_state, root_yaw
 from ego_pose_ros.scene.objects import SceneObject
 
 
@@ -46,6 +50,9 @@ class EnvConfig:
     # the kinematic root relative to the simulated one in the state (ObservationLayout)
     root_target: bool = True
     weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
+    # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
+    # from before it gets the default
+    failsafe: FailSafe = field(default_factory=FailSafe)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -56,76 +63,9 @@ class EnvConfig:
         d["start_frames"] = tuple(d.get("start_frames", ()))
         if "weights" in d:
             d["weights"] = rw.RewardWeights(**d["weights"])
+        if isinstance(d.get("failsafe"), dict):
+            d["failsafe"] = FailSafe(**d["failsafe"])
         return cls(**d)
-
-
-def kinematic_state(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.ndarray | None,
-                    kin_joint_vel: np.ndarray | None, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """(qpos, qvel) of a kinematic pose moving with its velocities: root velocities by finite
-    difference from the previous frame (none: zero), hinge velocities as given."""
-    q, v = np.array(kin_qpos, float), np.zeros(layout.nv)
-    if kin_prev is not None:
-        v[layout.root_qvel:layout.root_qvel + 3] = (layout.root_pos(q)
-                                                    - layout.root_pos(kin_prev)) * fps
-        w = np.zeros(3)
-        mujoco.mju_subQuat(w, layout.root_quat(q), layout.root_quat(kin_prev))
-        v[layout.root_qvel + 3:layout.root_qvel + 6] = w * fps
-    if kin_joint_vel is not None:
-        v[layout.joint_qvel] = kin_joint_vel
-    return q, v
-
-
-def root_yaw(layout: JointLayout, q: np.ndarray) -> float:
-    """Heading of the root's x axis."""
-    w, x, y, z = layout.root_quat(q)
-    return float(np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)))
-
-
-def anchored(layout: JointLayout, q: np.ndarray, v: np.ndarray, root_pos: np.ndarray,
-             yaw_to: float) -> tuple[np.ndarray, np.ndarray]:
-    """The same state moved to another root position (x, y) and turned to the heading
-    ``yaw_to`` about the vertical (velocities turned with it)."""
-    q, v = q.copy(), v.copy()
-    quat = layout.root_quat(q)
-    d = yaw_to - root_yaw(layout, q)
-    turn = np.array([np.cos(d / 2), 0.0, 0.0, np.sin(d / 2)])
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, turn, quat)
-    q[layout.root_qpos + 3:layout.root_qpos + 7] = out
-    q[layout.root_qpos:layout.root_qpos + 2] = root_pos[:2]
-    c, s = np.cos(d), np.sin(d)
-    lin = v[layout.root_qvel:layout.root_qvel + 2].copy()
-    v[layout.root_qvel:layout.root_qvel + 2] = [c * lin[0] - s * lin[1], s * lin[0] + c * lin[1]]
-    return q, v
-
-
-def _camera(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData,
-            q: np.ndarray) -> tuple[np.ndarray, float]:
-    """Head camera position and optical-axis heading of a humanoid pose."""
-    scratch.qpos[:layout.nq] = q
-    mujoco.mj_kinematics(model, scratch)
-    site = layout.head_camera_site
-    axis = scratch.site_xmat[site].reshape(3, 3)[:, 2]
-    return scratch.site_xpos[site].copy(), float(np.arctan2(axis[1], axis[0]))
-
-
-def at_camera(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData,
-              q: np.ndarray, v: np.ndarray, cam_position: np.ndarray,
-              cam_quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A humanoid state moved and turned about the vertical so that its head camera is where
-    the camera's VIO pose says (horizontally) and looks the same way. The regressor's root is
-    integrated and drifts; the camera's trajectory is measured. ``scratch``: an MjData of
-    ``model`` to compute forward kinematics in."""
-    _, yaw = _camera(layout, model, scratch, q)
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, np.asarray(cam_quat_wxyz, float))
-    axis = R.reshape(3, 3)[:, 2]
-    q, v = anchored(layout, q, v, layout.root_pos(q),
-                    root_yaw(layout, q) + float(np.arctan2(axis[1], axis[0])) - yaw)
-    cam, _ = _camera(layout, model, scratch, q)
-    root = layout.root_pos(q).copy()
-    root[:2] += np.asarray(cam_position, float)[:2] - cam[:2]
-    return anchored(layout, q, v, root, root_yaw(layout, q))
 
 
 def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
@@ -203,10 +143,14 @@ def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
     d = L.root_pos(qpos) - np.stack([L.root_pos(e.ref.gt_qpos[e.t]) for e in envs])
     root_error = np.sqrt((d * d).sum(axis=-1))
     lost = root_error > cfg.max_root_error_m
-    terminated = fell | lost
+    head = np.stack([e.sim.data.site_xpos[L.head_camera_site] for e in envs])
+    failsafe = cfg.failsafe.triggered(
+        L.root_quat(qpos), np.stack([L.root_quat(e.ref.kin_qpos[e.t]) for e in envs]), head,
+        np.stack([e.ref.vio_position[e.t] for e in envs])) & ~fell
+    terminated = fell | lost | failsafe
     truncated = ~terminated & np.array([e.t >= e.end for e in envs])
-    info = {"reward_terms": terms, "fell": fell, "lost": lost, "root_error_m": root_error,
-            "frame": np.array([e.t for e in envs])}
+    info = {"reward_terms": terms, "fell": fell, "lost": lost, "failsafe": failsafe,
+            "root_error_m": root_error, "frame": np.array([e.t for e in envs])}
     return (_observations(envs, qpos, qvel, xpos), rw.total(terms, cfg.weights), terminated,
             truncated, info)
 
@@ -309,6 +253,7 @@ class EgoPoseEnv(gym.Env):
         obs, reward, terminated, truncated, info = _advance([self], action[None])
         info = {"reward_terms": {k: float(v[0]) for k, v in info["reward_terms"].items()},
                 "fell": bool(info["fell"][0]), "lost": bool(info["lost"][0]),
+                "failsafe": bool(info["failsafe"][0]),
                 "root_error_m": float(info["root_error_m"][0]), "frame": self.t}
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
-from ego_pose_ros.dynamics.env import kinematic_state
+from ego_pose_ros.humanoid.placement import kinematic_state
 from ego_pose_ros.dynamics.policy import PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
 from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
@@ -26,7 +26,8 @@ from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
 from ego_pose_ros.scene.objects import SceneObject
 
-TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "fall_resets")
+TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "fall_resets",
+              "failsafe_resets")
 
 
 def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,
@@ -80,8 +81,9 @@ def objects_at(described: list[SceneObject], estimates: dict[str, np.ndarray],
 def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.ndarray],
              camera: tuple[np.ndarray, np.ndarray] | None = None,
              object_positions: dict[str, np.ndarray] | None = None):
-    """(T, nq) simulated qpos of a take, and the number of fall resets. ``camera``: the VIO
-    camera positions (T, 3) and quaternions (T, 4) that place the resets. A dict given as
+    """(T, nq) simulated qpos of a take, the number of fall resets and of fail-safe resets.
+    ``camera``: the VIO camera positions (T, 3) and quaternions (T, 4) that place the resets
+    and that the fail-safe checks the head against; by default the reference's own VIO. A dict given as
     ``object_positions`` receives each simulated object's (T, 3) positions (NaN before it is
     in the simulation)."""
     T = ref.num_frames
@@ -92,8 +94,10 @@ def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.n
             track.setdefault(name, np.full((T, 3), np.nan))[t] = p
 
     described = [SceneObject.from_description(d) for d in ref.objects]
-    cam = (lambda t: (camera[0][t], camera[1][t])) if camera is not None else (lambda t: None)
-    runner.fall_resets = 0
+    if camera is None:
+        camera = (ref.vio_position, ref.vio_quat)
+    cam = (lambda t: (camera[0][t], camera[1][t]))
+    runner.fall_resets = runner.failsafe_resets = 0
     # moving as the kinematic pose moves from frame 0 to 1, as training starts episodes
     _, v0 = kinematic_state(runner.layout, ref.kin_qpos[min(1, T - 1)], ref.kin_qpos[0],
                             ref.kin_joint_vel[0], 30.0)
@@ -105,7 +109,7 @@ def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.n
                            objects_at(described, estimates, t), camera=cam(t))
         out.append(step.qpos)
         record(t)
-    return np.array(out), runner.fall_resets
+    return np.array(out), runner.fall_resets, runner.failsafe_resets
 
 
 def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
@@ -131,9 +135,9 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
         estimates = object_estimates(path, layout, data_dir / "cache" / "objects")
         entry = {"id": ref.take_id, "action": ref.action}
         for name, runner in runners.items():
-            qpos, resets = run_take(runner, ref, estimates)
+            qpos, falls, resets = run_take(runner, ref, estimates)
             m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
-            m["fall_resets"] = float(resets)
+            m["fall_resets"], m["failsafe_resets"] = float(falls), float(resets)
             row = {k: m[k] for k in TABLE_KEYS}
             rows[name].append((ref.action, row))
             entry[name] = row

@@ -39,7 +39,8 @@ import numpy as np
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dataset.record import head_camera_track
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.env import EnvConfig, at_camera, kinematic_state, target_angles
+from ego_pose_ros.dynamics.env import EnvConfig, target_angles
+from ego_pose_ros.humanoid.placement import at_camera, kinematic_state
 from ego_pose_ros.dynamics.observation import observation
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_ppo
 from ego_pose_ros.dynamics.reference import FPS, ground_truth_arrays, local_body_quats
@@ -148,14 +149,15 @@ def camera_velocity(pos: np.ndarray, mat: np.ndarray, fps: float) -> np.ndarray:
 
 
 def build_target(bag: str | Path, kinematic: str | Path | None = None) -> RecordingTarget:
-    """PoseReg on the recording's flow (the root placed from the first VIO pose, as
-    kinematic_node does), the markers' object estimates, and lambda_t."""
+    """PoseReg on the recording's flow, each frame placed on its VIO camera pose (as
+    kinematic_node does: kinematic/infer.py, take_targets), the markers' object estimates,
+    and lambda_t."""
     from ego_pose_ros.dataset.reader import vio_at_images
     from ego_pose_ros.dynamics.evaluate import marker_tracks
     from ego_pose_ros.humanoid.model import load_model
     from ego_pose_ros.kinematic.evaluate import MeanPoseReference
     from ego_pose_ros.kinematic.flow import flow_sequence
-    from ego_pose_ros.kinematic.infer import KinematicEstimator
+    from ego_pose_ros.kinematic.infer import KinematicEstimator, take_targets
     from ego_pose_ros.ros import recording as rec
 
     model = load_model()
@@ -169,7 +171,8 @@ def build_target(bag: str | Path, kinematic: str | Path | None = None) -> Record
     vio_pos, vio_quat = r.vio_position[idx], r.vio_quat_wxyz[idx]
     estimator = KinematicEstimator.from_checkpoint(kinematic, layout)
     start = MeanPoseReference(model, layout, estimator).estimate(vio_pos[:1], vio_quat[:1])[0]
-    kin_qpos, states, phi = estimator.estimate_sequence(flow_sequence(r.images), start)
+    kin_qpos, states, phi = take_targets(estimator, flow_sequence(r.images), start, vio_pos,
+                                         vio_quat)
     kin_local, _ = ground_truth_arrays(model, layout, kin_qpos)
     pos, mat = head_camera_track(model, layout, kin_qpos)
     kin_v = camera_velocity(pos, mat, FPS)
@@ -202,6 +205,7 @@ class FinetuneEnv(gym.Env):
         self.weights = config.weights()
         self.obs_layout = pol.obs_layout_from(pretrained)
         physics = EnvConfig.from_dict(pretrained["env_config"])
+        self.failsafe = physics.failsafe
         self.sim = SceneSim([SceneObject.from_description(d) for d in target.objects], layout,
                             physics.physics_hz, physics.substeps)
         self.prior = pol.NumpyMLP(pretrained["policy"])
@@ -295,9 +299,14 @@ class FinetuneEnv(gym.Env):
         head_error = float(np.linalg.norm(head - g.vio_position[self.t]))
         self._head_prev = head.copy()
         lost = head_error > self.config.max_head_error_m
-        terminated = fell or lost
+        L, d = self.layout, self.sim.data
+        unsafe = not fell and bool(self.failsafe.triggered(
+            L.root_quat(d.qpos[:L.nq]), L.root_quat(g.kin_qpos[self.t]), head,
+            g.vio_position[self.t]))
+        terminated = fell or lost or unsafe
         truncated = not terminated and self.t >= self.end
-        info = {"reward_terms": terms, "fell": fell, "lost": lost, "head_error_m": head_error,
+        info = {"reward_terms": terms, "fell": fell, "lost": lost, "failsafe": unsafe,
+                "head_error_m": head_error,
                 "lambda": float(g.lam[self.t]), "frame": self.t}
         return self._observation(), self.reward(terms), terminated, truncated, info
 

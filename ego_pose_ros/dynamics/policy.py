@@ -11,8 +11,10 @@ Inference (no ROS inside)::
     out = runner.step(kin_qpos, kin_joint_vel, phi, objects)
     out.qpos, out.body_pos, out.body_quat, out.object_poses, out.reset
 
-A fall (head under 0.6 m, or pelvis under 0.3 m) resets the humanoid to the kinematic pose of
-that frame; ``runner.fall_resets`` counts them.
+A fall (head under 0.6 m, or pelvis under 0.3 m) or the fail-safe (dynamics/failsafe.py: root
+tilt against the kinematic pose, head camera against VIO, the environment's rule) resets the
+humanoid to the kinematic pose of that frame; ``runner.fall_resets`` counts the falls,
+``runner.failsafe_resets`` the fail-safe's resets.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from ego_pose_ros.dynamics.env import EnvConfig, at_camera, kinematic_state, target_angles
+from ego_pose_ros.dynamics.env import EnvConfig, target_angles
+from ego_pose_ros.humanoid.placement import at_camera, kinematic_state
 from ego_pose_ros.dynamics.observation import ObservationLayout, observation
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -138,7 +141,8 @@ class SimStep:
     body_pos: np.ndarray  # (B, 3) every humanoid body, world
     body_quat: np.ndarray  # (B, 4) w x y z
     object_poses: dict[str, tuple[np.ndarray, np.ndarray]]  # simulated objects, world
-    reset: bool  # the humanoid fell during this step and was reset to the kinematic pose
+    reset: bool  # the humanoid fell, or the fail-safe fired, and it was reset to the kinematic pose
+    fell: bool = False  # the reset was a physical fall
 
 
 class PolicyRunner:
@@ -166,6 +170,7 @@ class PolicyRunner:
                                    float(payload.get("obs_clip", 5.0)))
         self.sim: SceneSim | None = None
         self.fall_resets = 0
+        self.failsafe_resets = 0
         self._kin_prev: np.ndarray | None = None
 
     @classmethod
@@ -242,10 +247,16 @@ class PolicyRunner:
         a = self.action(kin_qpos, kin_joint_vel, phi)
         variant = "ours" if self.variant == "zero_residual" else self.variant
         fell = self.sim.step(target_angles(variant, self.layout, a, kin_qpos))
-        if fell:
-            self.fall_resets += 1
+        L, d = self.layout, self.sim.data
+        unsafe = not fell and bool(self.env_config.failsafe.triggered(
+            L.root_quat(d.qpos[:L.nq]), L.root_quat(kin_qpos),
+            d.site_xpos[L.head_camera_site], None if camera is None else camera[0]))
+        if fell or unsafe:
+            self.fall_resets += int(fell)
+            self.failsafe_resets += int(unsafe)
             q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev, camera)
             self.sim.reset(q, v, self.sim.object_poses())
         self._kin_prev = kin_qpos.copy()
         return SimStep(self.sim.qpos(), self.sim.qvel(), self.sim.body_pos().copy(),
-                       self.sim.body_quat().copy(), self.sim.object_poses(), fell)
+                       self.sim.body_quat().copy(), self.sim.object_poses(), fell or unsafe,
+                       fell)

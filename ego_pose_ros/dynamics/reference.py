@@ -43,6 +43,8 @@ class TakeReference:
     phi: np.ndarray  # (T, H) visual context
     object_position: dict[str, np.ndarray]  # name -> (T, 3) true pose per frame
     object_quat: dict[str, np.ndarray]  # name -> (T, 4) w x y z
+    vio_position: np.ndarray  # (T, 3) VIO camera position at each image, world
+    vio_quat: np.ndarray  # (T, 4) w x y z, world <- camera (ROS optical axes)
 
     @property
     def num_frames(self) -> int:
@@ -50,7 +52,8 @@ class TakeReference:
 
     def save(self, path: Path) -> None:
         arrays = {k: getattr(self, k) for k in ("gt_qpos", "gt_qvel", "gt_local_quat", "gt_ee",
-                                                "kin_qpos", "kin_joint_vel", "phi")}
+                                                "kin_qpos", "kin_joint_vel", "phi",
+                                                "vio_position", "vio_quat")}
         for name in self.object_position:
             arrays[f"objpos__{name}"] = self.object_position[name]
             arrays[f"objquat__{name}"] = self.object_quat[name]
@@ -66,7 +69,8 @@ class TakeReference:
             quat = {k.split("__", 1)[1]: z[k] for k in z.files if k.startswith("objquat__")}
             return cls(meta["take_id"], meta["action"], meta["objects"], z["gt_qpos"],
                        z["gt_qvel"], z["gt_local_quat"], z["gt_ee"], z["kin_qpos"],
-                       z["kin_joint_vel"], z["phi"], pos, quat)
+                       z["kin_joint_vel"], z["phi"], pos, quat, z["vio_position"],
+                       z["vio_quat"])
 
 
 _YZX, _ZXY = np.array([1, 2, 0]), np.array([2, 0, 1])
@@ -119,15 +123,19 @@ def ground_truth_arrays(model: mujoco.MjModel, layout: JointLayout, qpos: np.nda
 
 
 def build_reference(take: TakeData, model: mujoco.MjModel, layout: JointLayout, estimator,
-                    flows: np.ndarray) -> TakeReference:
-    kin_qpos, states, phi = estimator.estimate_sequence(flows, take.qpos[0])
+                    flows: np.ndarray, anchor: str = "vio") -> TakeReference:
+    from ego_pose_ros.kinematic.infer import take_targets
+
+    kin_qpos, states, phi = take_targets(estimator, flows, take.qpos[0], take.vio_position,
+                                         take.vio_quat_wxyz, anchor)
     local, ee = ground_truth_arrays(model, layout, take.qpos)
     return TakeReference(
         take.take_id, take.action, list(take.info.get("objects", [])),
         take.qpos, finite_difference_qvel(model, take.qpos, 1.0 / FPS), local, ee,
         kin_qpos, states[:, estimator.sl.joint_vel], phi.astype(np.float32),
         {n: np.asarray(o["position"], float) for n, o in take.objects.items()},
-        {n: np.asarray(o["quat_wxyz"], float) for n, o in take.objects.items()})
+        {n: np.asarray(o["quat_wxyz"], float) for n, o in take.objects.items()},
+        np.asarray(take.vio_position, float), np.asarray(take.vio_quat_wxyz, float))
 
 
 def checkpoint_digest(path: str | Path) -> str:
@@ -135,18 +143,20 @@ def checkpoint_digest(path: str | Path) -> str:
 
 
 def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Path | None = None,
-                    progress: bool = False, split_key: str = "split") -> list[Path]:
+                    progress: bool = False, split_key: str = "split",
+                    anchor: str = "vio") -> list[Path]:
     """The cached reference of every take of a split ("train", "test" or None for all, of the
-    manifest's ``split_key``), computed where missing."""
+    manifest's ``split_key``), computed where missing, its kinematic targets anchored as
+    ``anchor`` says (kinematic/infer.py)."""
     from tqdm import tqdm
 
     from ego_pose_ros.humanoid.model import load_model
     from ego_pose_ros.kinematic.flow import cached_flow
-    from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT, KinematicEstimator
+    from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT, KinematicEstimator, check_anchor
 
     data_dir = Path(data_dir)
     kinematic = Path(kinematic or DEFAULT_CHECKPOINT)
-    cache = data_dir / "cache" / "policy" / checkpoint_digest(kinematic)
+    cache = data_dir / "cache" / "policy" / f"{checkpoint_digest(kinematic)}-{check_anchor(anchor)}"
     takes = take_paths(data_dir, split, split_key)
     if not takes:
         raise ValueError(f"{data_dir}: no takes in split {split or 'all'!r} ({split_key})")
@@ -160,6 +170,6 @@ def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Pa
                 estimator = KinematicEstimator.from_checkpoint(kinematic, layout)
             take = read_take(path, layout, images=False)
             flows = cached_flow(path, data_dir / "cache" / "flow")
-            build_reference(take, model, layout, estimator, flows).save(target)
+            build_reference(take, model, layout, estimator, flows, anchor).save(target)
         out.append(target)
     return out

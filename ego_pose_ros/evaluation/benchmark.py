@@ -45,9 +45,14 @@ from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.scene.objects import SceneObject
 
 EGOPOSE_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("policy_egopose.pt")
-METHODS = ("poseReg", "egopose", "ours", "ours_finetuned")
+# ground_truth: PD tracking of the true poses (what a body with no balance of its own does
+# with a performable truth; every other row reads against it); poseReg: the seed's PoseReg,
+# its root integrated from frame 0; poseReg_vio: the same poses placed on VIO every frame
+# (the strongest kinematic estimate here, and the targets the policies follow)
+METHODS = ("ground_truth", "poseReg", "poseReg_vio", "egopose", "ours", "ours_finetuned")
 MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
-EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets")
+EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets",
+              "failsafe_resets")
 ROW_KEYS = MAIN_KEYS + EXTRA_KEYS
 ACTIONS = ("sit", "push", "avoid", "walk")
 INTERACTIONS = ("sit", "push", "avoid")
@@ -85,12 +90,14 @@ class BenchmarkConfig:
     """A side-by-side video and JPEG strip of each ablation take (OUT/media)."""
 
 
-def _row(model, layout, qpos, ref: TakeReference, objects, boxes, resets: int) -> dict:
+def _row(model, layout, qpos, ref: TakeReference, objects, boxes, falls: int = 0,
+         resets: int = 0) -> dict:
     m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
     ok = interaction_success(ref.action, objects, qpos, ref.gt_qpos, boxes,
                              ref.object_position)
     return {**{k: float(m[k]) for k in ROW_KEYS if k in m},
-            "success": None if ok is None else float(ok), "fall_resets": float(resets)}
+            "success": None if ok is None else float(ok), "fall_resets": float(falls),
+            "failsafe_resets": float(resets)}
 
 
 def aggregate_rows(rows: list[tuple[str, dict]]) -> dict:
@@ -123,6 +130,7 @@ class Harness:
                         "ours": PolicyRunner.from_checkpoint(self.policy, self.layout)}
         if self.runners["ours"].mean is None or self.runners["egopose"].mean is None:
             raise ValueError("both policies must be trained checkpoints")
+        self.tracker = PolicyRunner(None, self.layout, self.runners["ours"].env_config)
 
     def finetuned(self, path: Path, variant: str) -> Path:
         """The fine-tuned checkpoint of a take (made once, then reused)."""
@@ -137,25 +145,36 @@ class Harness:
         self.log(f"  fine-tuned {path.name} ({variant}) in {time.monotonic() - t0:.0f} s")
         return target
 
-    def take(self, path: Path, ref_path: Path, variants: tuple[str, ...]) -> dict:
+    def take(self, path: Path, ref_path: Path, variants: tuple[str, ...],
+             seed_ref_path: Path | None = None) -> dict:
+        """``ref_path``: the take's reference with VIO-placed kinematic targets;
+        ``seed_ref_path``: the same with the seed's dead-reckoned root (the poseReg row)."""
         """Every method's row on one take (cached under OUT/takes)."""
         cache = self.out / "takes" / f"{path.name}.json"
         poses = cache.with_suffix(".qpos.npz")
         if cache.is_file() and poses.is_file():
             cached = json.loads(cache.read_text())
-            if set(variants) <= set(cached.get("ablation", {})):
+            if set(variants) <= set(cached.get("ablation", {})) and "ground_truth" in cached:
                 return cached
         ref = TakeReference.load(ref_path)
         objects = [SceneObject.from_description(d) for d in ref.objects]
         estimates = object_estimates(path, self.layout, self.data_dir / "cache" / "objects")
-        rows = {"poseReg": _row(self.model, self.layout, ref.kin_qpos, ref, objects, None, 0)}
-        trajectories = {"ground_truth": ref.gt_qpos, "poseReg": ref.kin_qpos}
+        seed = TakeReference.load(seed_ref_path) if seed_ref_path else ref
+        rows = {"poseReg": _row(self.model, self.layout, seed.kin_qpos, ref, objects, None),
+                "poseReg_vio": _row(self.model, self.layout, ref.kin_qpos, ref, objects, None)}
+        trajectories = {"ground_truth": ref.gt_qpos, "poseReg": seed.kin_qpos,
+                        "poseReg_vio": ref.kin_qpos}
 
-        def simulate(runner: PolicyRunner, name: str) -> dict:
+        def simulate(runner: PolicyRunner, name: str, target: TakeReference = ref) -> dict:
             boxes: dict = {}
-            qpos, resets = run_take(runner, ref, estimates, object_positions=boxes)
+            qpos, falls, resets = run_take(runner, target, estimates, object_positions=boxes)
             trajectories[name] = qpos
-            return _row(self.model, self.layout, qpos, ref, objects, boxes, resets)
+            return _row(self.model, self.layout, qpos, ref, objects, boxes, falls, resets)
+
+        # the truth as the target, the true objects: PD tracking alone, the same fail-safe
+        truth = dataclasses.replace(ref, kin_qpos=ref.gt_qpos,
+                                    kin_joint_vel=self.layout.joint_velocities(ref.gt_qvel))
+        rows["ground_truth"] = simulate(self.tracker, "ground_truth_pd", truth)
 
         for name, runner in self.runners.items():
             rows[name] = simulate(runner, name)
@@ -219,7 +238,10 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
         raise ValueError(f"{data_dir}: no takes in split {config.split!r}"
                          + (f" of the actions {config.actions}" if config.actions else ""))
     refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key)
+    seed_refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key,
+                                anchor="none")
     by_name = {Path(r).name.split(".")[0]: r for r in refs}
+    seed_by_name = {Path(r).name.split(".")[0]: r for r in seed_refs}
     refs = [by_name[p.name] for p in paths]
     harness = Harness(data_dir, out, config, policy, egopose, kinematic, log)
     per_action_seen: dict[str, int] = {}
@@ -235,7 +257,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                                                 and n < config.ablation_takes) else ()
         log(f"[{k + 1}/{len(paths)}] {path.name} ({action})"
             + (" with the fine-tuning ablation" if variants else ""))
-        entry = harness.take(path, ref_path, variants)
+        entry = harness.take(path, ref_path, variants, seed_by_name[path.name])
         entry["cross_subject_split"] = manifest[path.name].get("cross_subject_split")
         entry["subject"] = manifest[path.name].get("subject")
         entries.append(entry)
@@ -399,7 +421,12 @@ def format_results(result: dict) -> str:
              "Units: E_root (Frobenius norm of the root transform error), E_joint (rad), "
              "E_vel (rad/s), A_accel (rad/s^2, mean over elements), E_mpjpe (mm), foot "
              "skating (mm/frame in contact), penetration (mm below the floor), success "
-             "(fraction of takes), fall_resets (mean resets per take).", "",
+             "(fraction of takes), fall_resets (physical falls per take: head under 0.6 m or "
+             "pelvis under 0.3 m), failsafe_resets (resets per take by the fail-safe: root "
+             "tilt against the VIO-placed kinematic pose, head camera against VIO). Rows: "
+             "ground_truth is PD tracking of the true poses (no policy), poseReg the seed's "
+             "PoseReg (root integrated from the first frame), poseReg_vio the same poses "
+             "placed on the VIO camera every frame (the targets the policies follow).", "",
              "## Held-out subjects (cross_subject_split)"
              if meta.get("split_key") == "cross_subject_split" else "## Single-subject", "",
              *_main_table(single, actions), ""]

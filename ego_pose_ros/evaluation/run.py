@@ -259,6 +259,7 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     physics = run["diagnostics"].get("physics_policy_node", {})
     latency = np.array(run.get("latency_ms", []))
     result = {"frames_out": len(estimate), "fall_resets": int(physics.get("fall_resets", -1)),
+              "failsafe_resets": int(physics.get("failsafe_resets", -1)),
               "mode": physics.get("mode", "unknown"), "exit_codes": run["codes"],
               "wall_s": round(run["wall_s"], 2),
               "latency_ms_p50": round(float(np.percentile(latency, 50)), 2) if latency.size
@@ -289,7 +290,8 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     for row in table.values():
         row.pop("takes", None)
         row.update({"frames_in": result["frames_in"], "frames_out": len(estimate),
-                    "fall_resets": result["fall_resets"]})
+                    "fall_resets": result["fall_resets"],
+                    "failsafe_resets": result["failsafe_resets"]})
     result["metrics"] = table
     result["action"] = action
     result["gt_qpos"], result["est_qpos"], result["stamps"] = gt, est, stamps
@@ -340,7 +342,8 @@ def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
 
 def format_metrics(result: dict) -> str:
     lines = [f"mode {result['mode']}: {result['frames_out']} of {result['frames_in']} frames "
-             f"estimated, {result['fall_resets']} fall resets, {result['wall_s']} s; "
+             f"estimated, {result['fall_resets']} fall resets and "
+             f"{result['failsafe_resets']} fail-safe resets, {result['wall_s']} s; "
              f"image-to-skeleton latency p50 {result['latency_ms_p50']} ms, "
              f"p95 {result['latency_ms_p95']} ms; playback at "
              f"{result.get('realtime_factor', '?')}x real time"]

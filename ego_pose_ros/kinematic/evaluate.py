@@ -1,10 +1,14 @@
-"""`ego_pose evaluate-kinematic`: PoseReg on a split, beside a trivial reference.
+"""`ego_pose evaluate-kinematic`: PoseReg on a split, placed on VIO and not, beside a trivial
+reference.
 
-Both start from the first frame's true root position and heading (as the seed's PoseReg
-does). The reference knows no video: it is the mean training pose (joint angles, root
-height and tilt) carried along the VIO head trajectory, its root placed so that the mean
-pose's head camera sits where VIO says the camera is, facing the camera's heading. Whatever
-PoseReg does better than that, it learned from the flow.
+- ``model``: the seed's PoseReg, images only: the root integrated from the first frame's true
+  root position and heading;
+- ``model_vio``: the same poses, each placed on its frame's VIO camera pose (the kinematic
+  targets the node publishes and the policy follows; kinematic/infer.py, take_targets);
+- ``reference``: knows no video: it is the mean training pose (joint angles, root height and
+  tilt) carried along the VIO head trajectory, its root placed so that the mean pose's head
+  camera sits where VIO says the camera is, facing the camera's heading. Whatever PoseReg on
+  VIO does better than that, it learned from the flow.
 """
 
 from __future__ import annotations
@@ -21,10 +25,11 @@ from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.kinematic.flow import cached_flow
-from ego_pose_ros.kinematic.infer import KinematicEstimator
+from ego_pose_ros.kinematic.infer import KinematicEstimator, take_targets
 from ego_pose_ros.kinematic.state import StateLayout, qpos_to_state
 
 TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
+METHOD_LABELS = {"model": "PoseReg", "model_vio": "PoseReg on VIO", "reference": "mean pose"}
 
 
 def _camera_yaw(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -80,22 +85,25 @@ def evaluate_kinematic(data_dir: str | Path, checkpoint: str | Path | None = Non
     if not paths:
         raise ValueError(f"{data_dir}: no takes in split {split!r} ({split_key})")
     subject_of = {t["path"]: t.get("subject", "?") for t in load_manifest(data_dir)["takes"]}
-    rows_model, rows_ref, per_take = [], [], []
+    rows = {"model": [], "model_vio": [], "reference": []}
+    per_take = []
     shift = StateShift(layout, estimator.z_mean, estimator.z_std)
     for path in tqdm(paths, unit="take", disable=not progress):
         take = read_take(path, layout, images=False)
         shift.add(subject_of.get(path.name, "?"), take.qpos)
         flows = cached_flow(path, data_dir / "cache" / "flow")
-        qpos, _, _ = estimator.estimate_sequence(flows, take.qpos[0])
-        ref = reference.estimate(take.vio_position, take.vio_quat_wxyz)
-        ref[:, :2] += take.qpos[0, :2] - ref[0, :2]  # the same known start as PoseReg
-        m = evaluate_motion(model, layout, qpos, take.qpos, 30.0)
-        r = evaluate_motion(model, layout, ref, take.qpos, 30.0)
-        rows_model.append((take.action, {k: m[k] for k in TABLE_KEYS}))
-        rows_ref.append((take.action, {k: r[k] for k in TABLE_KEYS}))
-        per_take.append({"id": take.take_id, "action": take.action,
-                         "model": rows_model[-1][1], "reference": rows_ref[-1][1]})
-    return {"model": aggregate(rows_model), "reference": aggregate(rows_ref),
+        estimates = {
+            name: take_targets(estimator, flows, take.qpos[0], take.vio_position,
+                               take.vio_quat_wxyz, anchor)[0]
+            for name, anchor in (("model", "none"), ("model_vio", "vio"))}
+        estimates["reference"] = reference.estimate(take.vio_position, take.vio_quat_wxyz)
+        entry = {"id": take.take_id, "action": take.action}
+        for name, qpos in estimates.items():
+            m = evaluate_motion(model, layout, qpos, take.qpos, 30.0)
+            rows[name].append((take.action, {k: m[k] for k in TABLE_KEYS}))
+            entry[name] = rows[name][-1][1]
+        per_take.append(entry)
+    return {**{name: aggregate(r) for name, r in rows.items()},
             "split": split, "split_key": split_key, "takes": per_take,
             "state_shift": shift.summary()}
 
@@ -134,13 +142,12 @@ class StateShift:
 def format_table(result: dict) -> str:
     lines = [f"split {result['split']} ({result.get('split_key', 'split')}): "
              f"{result['model']['overall']['takes']} takes",
-             f"{'action':8s} {'method':10s} " + " ".join(f"{k:>9s}" for k in TABLE_KEYS)]
+             f"{'action':8s} {'method':14s} " + " ".join(f"{k:>9s}" for k in TABLE_KEYS)]
     actions = [a for a in ("sit", "push", "avoid", "walk", "overall") if a in result["model"]]
     for action in actions:
-        for name in ("model", "reference"):
+        for name, label in METHOD_LABELS.items():
             row = result[name][action]
-            label = "PoseReg" if name == "model" else "mean pose"
-            lines.append(f"{action:8s} {label:10s} " + " ".join(f"{row[k]:9.3f}"
+            lines.append(f"{action:8s} {label:14s} " + " ".join(f"{row[k]:9.3f}"
                                                                 for k in TABLE_KEYS))
     if result.get("state_shift"):
         lines.append("true states against the checkpoint's training states (mean squared "
@@ -154,8 +161,8 @@ def format_table(result: dict) -> str:
 
 
 def summary_json(result: dict) -> dict:
-    """The --json shape: {"model": {action: metrics}, "reference": {...}, "state_shift":
-    {subject: {...}}}."""
+    """The --json shape: {"model": {action: metrics}, "model_vio": {...}, "reference": {...},
+    "state_shift": {subject: {...}}}; each with "overall" among its actions."""
     out = {name: {action: {k: v for k, v in row.items() if k in TABLE_KEYS}
-                  for action, row in result[name].items()} for name in ("model", "reference")}
+                  for action, row in result[name].items()} for name in METHOD_LABELS}
     return out | {"state_shift": result.get("state_shift", {})}

@@ -2,10 +2,17 @@
 
     est = KinematicEstimator.from_checkpoint(path)
     est.reset(initial_qpos)            # or reset_root(xy, yaw)
-    for flow in flows:                 # (2, h, w) per frame, frame 0's flow is zeros
-        out = est.step(flow)           # out.qpos (nq,), out.qvel (nv,), out.phi (hidden,)
+    for flow, cam in zip(flows, cams): # (2, h, w) per frame, frame 0's flow is zeros
+        out = est.step(flow, cam)      # out.qpos (nq,), out.qvel (nv,), out.phi (hidden,)
 
 ``estimate_sequence`` runs a whole take at once and gives the same result.
+
+Anchoring (``anchor``). PoseReg as the seed defines it ("none") integrates its own root
+velocities from a known start and drifts; with "vio" (the default everywhere but the seed's
+PoseReg row) every frame's pose is placed on the camera's VIO pose of that frame
+(humanoid/placement.py), which is what the kinematic node publishes and what the policy is
+trained and scored on. :func:`take_targets` is the one place where a take's kinematic targets
+are made offline.
 """
 
 from __future__ import annotations
@@ -13,16 +20,25 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import torch
 
 from ego_pose_ros.dataset.walks import heading
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.humanoid.placement import at_camera, place_on_cameras
 from ego_pose_ros.kinematic import checkpoint as ckpt
 from ego_pose_ros.kinematic.state import StateLayout, integrate_state
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "kinematic_posereg.pt"
+ANCHORS = ("vio", "none")
+
+
+def check_anchor(anchor: str) -> str:
+    if anchor not in ANCHORS:
+        raise ValueError(f"anchor must be one of {ANCHORS}, found {anchor!r}")
+    return anchor
 
 
 @dataclass
@@ -47,6 +63,8 @@ class KinematicEstimator:
         self._lstm = None
         self._xy = np.zeros(2)
         self._yaw = 0.0
+        self._model = None  # the humanoid model, loaded when a pose is first placed
+        self._scratch = None
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None,
@@ -76,7 +94,17 @@ class KinematicEstimator:
     def _decode(self, z_norm: torch.Tensor) -> np.ndarray:
         return z_norm.numpy().astype(float) * self.z_std + self.z_mean
 
-    def step(self, flow: np.ndarray) -> KinematicOutput:
+    @property
+    def model(self):
+        if self._model is None:
+            self._model = load_model()
+            self._scratch = mujoco.MjData(self._model)
+        return self._model
+
+    def step(self, flow: np.ndarray, camera: tuple[np.ndarray, np.ndarray] | None = None
+             ) -> KinematicOutput:
+        """One frame. ``camera``: the frame's VIO camera pose (position, quaternion w x y z,
+        world, ROS optical axes): the pose is placed on it; None: the integrated root."""
         flow = self._check_flow(flow, batch=False)
         with torch.no_grad():
             z, phi, self._lstm = self.net(torch.from_numpy(flow[None, None] / self.flow_scale),
@@ -88,7 +116,11 @@ class KinematicEstimator:
         v = state[self.sl.linvel]
         self._xy = self._xy + np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]]) / self.fps
         self._yaw += state[self.sl.angvel.start + 2] / self.fps
-        return KinematicOutput(qpos, self._qvel(state, qpos), state, phi[0, 0].numpy())
+        qvel = self._qvel(state, qpos)
+        if camera is not None:
+            qpos, qvel = at_camera(self.layout, self.model, self._scratch, qpos, qvel,
+                                   np.asarray(camera[0], float), np.asarray(camera[1], float))
+        return KinematicOutput(qpos, qvel, state, phi[0, 0].numpy())
 
     def _qvel(self, state: np.ndarray, qpos: np.ndarray) -> np.ndarray:
         yaw = float(heading(self.layout.root_quat(qpos)))
@@ -106,3 +138,17 @@ class KinematicEstimator:
         states = self._decode(z[0])
         qpos = integrate_state(self.layout, states, self.fps, self._xy, self._yaw)
         return qpos, states, phi[0].numpy()
+
+
+def take_targets(estimator: KinematicEstimator, flows: np.ndarray, start_qpos: np.ndarray,
+                 cam_position: np.ndarray, cam_quat_wxyz: np.ndarray, anchor: str = "vio"):
+    """A take's kinematic estimate as every consumer uses it: (T, nq) qpos, (T, D) states,
+    (T, hidden) phi. The regressor runs from ``start_qpos`` (its root position and heading);
+    with ``anchor`` "vio" each frame is then placed on its VIO camera pose ((T, 3), (T, 4)),
+    as kinematic_node does online; with "none" the integrated root is kept (the seed's
+    PoseReg)."""
+    qpos, states, phi = estimator.estimate_sequence(flows, start_qpos)
+    if check_anchor(anchor) == "vio":
+        qpos = place_on_cameras(estimator.layout, estimator.model, qpos, cam_position,
+                                cam_quat_wxyz)
+    return qpos, states, phi

@@ -2,10 +2,12 @@
 
 Subscribes:
   /ego/flow (sensor_msgs/Image 32FC2, from camera_vio_node)  [sensor-data QoS]
-  /ego/head/pose (geometry_msgs/PoseStamped, world)  [reliable]: the first one received
-      places the root at the first frame (the mean training pose's head camera put at the
-      VIO camera pose); later ones are not used by PoseReg, which integrates its own
-      velocities, as in the seed, so the subscription is dropped once it has one
+  /ego/head/pose (geometry_msgs/PoseStamped, world)  [reliable]: the VIO camera pose of each
+      image (camera_vio_node, the flow's stamp). With ``anchor`` vio every frame's pose is
+      placed on it (humanoid/placement.py: turned about the vertical and moved so that its
+      head camera is where VIO says); with none only the first one is used, to start the
+      root (the mean training pose's head camera at the VIO camera pose), and the
+      regressor integrates its own root velocities from there, as the seed's PoseReg does
 Publishes, stamped with the flow's (= the image's) stamp  [reliable]:
   /ego/kinematic/joint_states (sensor_msgs/JointState: the 54 hinge angles, rad, and
       velocities, rad/s, in the humanoid's order)
@@ -15,8 +17,11 @@ Publishes, stamped with the flow's (= the image's) stamp  [reliable]:
 Parameters:
   checkpoint (string, "")  the regressor checkpoint; empty: the shipped one
   threads (int, 1)         torch CPU threads (the network is small: one is fastest)
-Flow that arrives before the first head pose waits for it (up to 90 frames); flow with a
-stamp not after the last one, or of the wrong shape, is skipped with a warning.
+  anchor (string, "vio")   vio: place every pose on its frame's VIO camera pose; none: the
+                           seed's dead-reckoned PoseReg
+Flow waits for the head pose it needs (its own stamp's with vio, the first one with none),
+up to 90 frames; flow with a stamp not after the last one, or of the wrong shape, is
+skipped with a warning.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ from sensor_msgs.msg import Image, JointState
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.kinematic.evaluate import MeanPoseReference
-from ego_pose_ros.kinematic.infer import KinematicEstimator
+from ego_pose_ros.kinematic.infer import ANCHORS, KinematicEstimator
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
 from ego_pose_ros.ros.node import PipelineNode
@@ -47,10 +52,13 @@ MAX_WAITING = 90  # flows kept while waiting for the first head pose (3 s)
 class Params:
     checkpoint: str = ""
     threads: int = 1
+    anchor: str = "vio"
 
     def validate(self) -> str | None:
         if self.threads < 1:
             return f"threads must be >= 1, found {self.threads}"
+        if self.anchor not in ANCHORS:
+            return f"anchor must be one of {ANCHORS}, found {self.anchor!r}"
         return None
 
 
@@ -70,6 +78,8 @@ class KinematicNode(PipelineNode):
         self.started = False
         self.last_ns = -1
         self.waiting: deque = deque(maxlen=MAX_WAITING)
+        self.heads: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # stamp -> VIO camera pose
+        self.anchored = self.params.anchor == "vio"
         self.counts = {"flow": 0, "published": 0, "skipped": 0, "malformed": 0}
         self.diag = Diagnostics(self)
         self.joints_pub = self.create_publisher(JointState, "/ego/kinematic/joint_states",
@@ -77,14 +87,15 @@ class KinematicNode(PipelineNode):
         self.root_pub = self.create_publisher(PoseStamped, "/ego/kinematic/root", qos.PIPELINE)
         self.context_pub = self.create_publisher(Image, "/ego/kinematic/context", qos.PIPELINE)
         self.create_subscription(Image, "/ego/flow", self.on_flow, qos.PIPELINE)
-        # the head pose places the start, once; the subscription goes when it has
+        # the head pose places every frame (vio), or only the start (none: the subscription
+        # goes once it has one)
         self.head_sub = self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head,
                                                  qos.PIPELINE)
         self.get_logger().info("kinematic_node ready (PoseReg, "
                                f"{self.estimator.payload['step']} training steps)")
 
     def on_head(self, msg: PoseStamped) -> None:
-        if self.started:
+        if self.started and not self.anchored:
             return
         try:
             pos, quat = convert.pose_to_arrays(msg.pose)
@@ -93,15 +104,45 @@ class KinematicNode(PipelineNode):
             self.get_logger().warning(f"skipping a malformed head pose: {exc}",
                                       throttle_duration_sec=2.0)
             return
-        start = self.reference.estimate(pos[None], quat[None])[0]
-        self.estimator.reset(start)
-        self.started = True
-        self.destroy_subscription(self.head_sub)  # taking one a frame costs CPU for nothing
-        # flows that came before it (its own message may have been published before this
-        # subscription matched) start from this root too: a few frames' head motion
-        while self.waiting:
-            s, grid = self.waiting.popleft()
-            self.process(s, grid)
+        if not self.started:
+            start = self.reference.estimate(pos[None], quat[None])[0]
+            self.estimator.reset(start)
+            self.started = True
+            if not self.anchored:  # taking one a frame would cost CPU for nothing
+                self.destroy_subscription(self.head_sub)
+        if self.anchored:
+            self.heads[convert.stamp_to_ns(msg.header.stamp)] = (pos, quat)
+            while len(self.heads) > MAX_WAITING:
+                self.heads.pop(min(self.heads))
+        self.drain()
+
+    def drain(self) -> None:
+        """Process the waiting flows, in stamp order, that have what they need: with vio
+        their own stamp's head pose (a flow older than the newest one ready waits no more;
+        it will be skipped), with none the start (flows that came before the first head pose
+        start from its root too: a few frames' head motion)."""
+        if not self.started:
+            return
+        if not self.anchored:
+            while self.waiting:
+                s, grid = self.waiting.popleft()
+                self.process(s, grid)
+            return
+        ready = [s for s, _ in self.waiting if s in self.heads]
+        if not ready:
+            return
+        newest = max(ready)
+        kept = deque(maxlen=MAX_WAITING)
+        for s, grid in sorted(self.waiting, key=lambda item: item[0]):
+            if s in self.heads:
+                self.process(s, grid, self.heads.pop(s))
+            elif s > newest:
+                kept.append((s, grid))
+            else:
+                self.counts["skipped"] += 1
+        self.waiting = kept
+        for s in [s for s in self.heads if s <= newest]:
+            del self.heads[s]
 
     def on_flow(self, msg: Image) -> None:
         self.counts["flow"] += 1
@@ -114,19 +155,20 @@ class KinematicNode(PipelineNode):
                                       throttle_duration_sec=2.0)
             return
         stamp = convert.stamp_to_ns(msg.header.stamp)
-        if not self.started:
-            self.waiting.append((stamp, grid))
+        if self.started and not self.anchored:
+            self.process(stamp, grid)
             return
-        self.process(stamp, grid)
+        self.waiting.append((stamp, grid))
+        self.drain()
 
-    def process(self, stamp: int, grid: np.ndarray) -> None:
+    def process(self, stamp: int, grid: np.ndarray, camera=None) -> None:
         if stamp <= self.last_ns:
             self.counts["skipped"] += 1
             self.get_logger().warning(f"flow stamp {stamp} not after the last: skipped",
                                       throttle_duration_sec=2.0)
             return
         try:
-            out = self.estimator.step(grid)
+            out = self.estimator.step(grid, camera)
         except ValueError as exc:
             self.counts["malformed"] += 1
             self.get_logger().warning(f"skipping flow the regressor refuses: {exc}",

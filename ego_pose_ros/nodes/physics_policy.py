@@ -4,6 +4,8 @@ Subscribes  [reliable]:
   /ego/kinematic/joint_states, /ego/kinematic/root (kinematic_node): the target pose q_bar_t
   /ego/kinematic/context (kinematic_node, 32FC1 1 x D): the visual context phi_t (mode policy)
   /ego/objects/<name>/pose (object_pose_node): where the objects are
+  /ego/head/pose (camera_vio_node): the VIO camera pose of each frame, which the fail-safe
+      checks the simulated head camera against and places a reset on
   /take/info (std_msgs/String, transient-local): the objects' shapes
 Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
   /ego/pose/joint_states (sensor_msgs/JointState: hinge angles, rad; velocities, rad/s)
@@ -11,15 +13,16 @@ Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
   /ego/pose/bodies (geometry_msgs/PoseArray: every humanoid body, world, humanoid order)
   /ego/pose/skeleton (visualization_msgs/MarkerArray: joints and bones, for RViz/Foxglove)
   /ego/sim/objects/<name>/pose (geometry_msgs/PoseStamped: the simulated objects)
-  /diagnostics (mode, checkpoint, fall resets, step time)
+  /diagnostics (mode, checkpoint, fall resets, fail-safe resets, step time)
 Parameters:
   mode (string, "policy")  policy: the residual policy of ``checkpoint`` on the kinematic pose;
       zero_residual: plain PD tracking of the kinematic pose (the baseline)
   checkpoint (string, "")  policy checkpoint; empty: the shipped one
 Per kinematic frame: one control step of the simulation (dynamics/policy.py, PolicyRunner).
 Objects enter the simulation where the estimator first puts them (an object's pose
-subscription is dropped then). A fall (head below 0.6 m) resets the humanoid to the
-kinematic pose and is counted.
+subscription is dropped then). A fall (head below 0.6 m or pelvis below 0.3 m) or the
+fail-safe (root tilt against the kinematic pose, head camera against VIO; the thresholds of
+the checkpoint's environment) resets the humanoid to the kinematic pose; each is counted.
 """
 
 from __future__ import annotations
@@ -81,6 +84,7 @@ class PhysicsPolicyNode(PipelineNode):
         self.joints: dict[int, tuple] = {}
         self.roots: dict[int, tuple] = {}
         self.contexts: dict[int, np.ndarray] = {}
+        self.heads: dict[int, tuple] = {}  # stamp -> VIO camera pose
         self.frames = 0
         self.step_ms: list[float] = []
         self.diag = Diagnostics(self)
@@ -98,6 +102,7 @@ class PhysicsPolicyNode(PipelineNode):
         if self.needs_phi:
             self.create_subscription(Image, "/ego/kinematic/context", self.on_context,
                                      qos.PIPELINE)
+        self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.PIPELINE)
         self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
         index = {int(b): i for i, b in enumerate(self.layout.body_ids)}
         # each body's parent among the published bodies (None for the root)
@@ -133,6 +138,16 @@ class PhysicsPolicyNode(PipelineNode):
                                       throttle_duration_sec=2.0)
             return
         self.destroy_subscription(self.object_subs.pop(name))  # later estimates are not used
+
+    def on_head(self, msg: PoseStamped) -> None:
+        try:
+            pose = convert.pose_to_arrays(msg.pose)
+        except convert.ConversionError as exc:
+            self.get_logger().warning(f"malformed head pose: {exc}", throttle_duration_sec=2.0)
+            return
+        self.heads[convert.stamp_to_ns(msg.header.stamp)] = pose
+        while len(self.heads) > PENDING:
+            self.heads.pop(min(self.heads))
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -176,7 +191,10 @@ class PhysicsPolicyNode(PipelineNode):
         for s in sorted(ready):
             (angles, velocities), (pos, quat) = self.joints.pop(s), self.roots.pop(s)
             phi = self.contexts.pop(s) if self.needs_phi else None
-            self.step(s, self.layout.compose_qpos(pos, quat, angles), velocities, phi)
+            camera = self.heads.pop(s, None)
+            for old in [h for h in self.heads if h < s]:
+                del self.heads[old]
+            self.step(s, self.layout.compose_qpos(pos, quat, angles), velocities, phi, camera)
         for d in (self.joints, self.roots, self.contexts):
             while len(d) > PENDING:
                 d.pop(min(d))
@@ -191,23 +209,26 @@ class PhysicsPolicyNode(PipelineNode):
                                                yaw=float(2 * np.arctan2(quat[3], quat[0]))))
         return out
 
-    def step(self, stamp: int, q_bar: np.ndarray, joint_vel: np.ndarray, phi) -> None:
+    def step(self, stamp: int, q_bar: np.ndarray, joint_vel: np.ndarray, phi,
+             camera=None) -> None:
+        """One frame; ``camera``: the frame's VIO camera pose, None if it has not come."""
         t0 = time.perf_counter()
         objects = self._placed_objects()
         if not self.started:
             # moving with the kinematic hinge velocities (the root's need a second frame)
             qvel = np.zeros(self.layout.nv)
             qvel[self.layout.joint_qvel] = joint_vel
-            self.runner.reset(q_bar, objects, qvel)
+            self.runner.reset(q_bar, objects, qvel, camera=camera)
             self.started = True
             pos, quat = self.runner.sim.body_pos(), self.runner.sim.body_quat()
         else:
-            out = self.runner.step(q_bar, joint_vel, phi, objects)
+            out = self.runner.step(q_bar, joint_vel, phi, objects, camera=camera)
             pos, quat = out.body_pos, out.body_quat
         self.step_ms.append((time.perf_counter() - t0) * 1000)
         self.frames += 1
         self.publish(stamp, pos, quat)
         self.diag.values.update({"frames": self.frames, "fall_resets": self.runner.fall_resets,
+                                 "failsafe_resets": self.runner.failsafe_resets,
                                  "step_ms_p50": round(float(np.median(self.step_ms[-300:])), 3)})
 
     # -- outputs -----------------------------------------------------------------------
