@@ -235,6 +235,21 @@ def _evaluate_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep_failsafe(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dynamics.evaluate import format_sweep, sweep_failsafe
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        result = sweep_failsafe(args.data, args.policy, args.split, args.takes or None,
+                                args.kinematic, progress=not args.json)
+    except (ValueError, RecordingError, CheckpointError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=1) if args.json else format_sweep(result))
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from ego_pose_ros.evaluation.bench import bench, format_report
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
@@ -429,6 +444,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--takes", type=int, help="only the first K takes of the split")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_evaluate_policy)
+
+    p = verbs.add_parser(
+        "sweep-failsafe", help="measure the fail-safe's thresholds on a split",
+        description="Run a policy (default: zero-residual PD) over the first takes of a split "
+                    "with every pair of fail-safe thresholds (root tilt against the kinematic "
+                    "pose, head camera against VIO) and print E_root, E_mpjpe, falls and "
+                    "fail-safe resets per take for each.")
+    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
+    p.add_argument("--policy", help="policy checkpoint (default: zero-residual PD)")
+    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
+    p.add_argument("--split", default="train", choices=("train", "test", "all"))
+    p.add_argument("--takes", type=int, default=24,
+                   help="the first K takes of the split (default 24; 0: all)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_sweep_failsafe)
 
     p = verbs.add_parser(
         "evaluate", help="the benchmark tables: PoseReg, EgoPose, ours, ours fine-tuned",

@@ -155,3 +155,14 @@ def test_evaluate_policy_cli_json(sample_data, tiny_policy):
                           str(sample_data / "manifest.json")], capture_output=True, text=True,
                          timeout=120)
     assert bad.returncode == 2 and "not a readable torch checkpoint" in bad.stderr
+
+
+def test_the_failsafe_sweep_measures_each_setting(sample_data, sample_refs):
+    from ego_pose_ros.dynamics.evaluate import format_sweep, sweep_failsafe
+
+    result = sweep_failsafe(sample_data, None, "all", 2, tilts=(0.0, 20.0), heads=(0.0,))
+    off, on = result["rows"]
+    assert (off["max_tilt_deg"], on["max_tilt_deg"]) == (0.0, 20.0) and result["takes"] == 2
+    assert off["failsafe_resets"] == 0.0 < on["failsafe_resets"]
+    assert result["best"] in result["rows"]
+    assert "lowest E_mpjpe" in format_sweep(result)

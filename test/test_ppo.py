@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -42,7 +44,8 @@ def test_running_stats_match_numpy():
 def _mean_return(payload, refs, layout, windows) -> float:
     runner_net = pol.NumpyMLP(payload["policy"])
     norm = pol.Normaliser(payload["obs_mean"].numpy(), payload["obs_var"].numpy())
-    env = EgoPoseEnv(refs, layout, payload["variant"], EnvConfig(horizon=10))
+    config = dataclasses.replace(EnvConfig.from_dict(payload["env_config"]), horizon=10)
+    env = EgoPoseEnv(refs, layout, payload["variant"], config)
     total = 0.0
     for take, frame in windows:
         obs, _ = env.reset(options={"take": take, "frame": frame})
@@ -76,6 +79,9 @@ def test_tiny_ppo_run_raises_the_return(sample_refs, layout, tmp_path):
     assert summary["iterations"] == 12
     assert (tmp_path / "tiny.curves.png").is_file() and (tmp_path / "tiny.train.json").is_file()
     trained = pol.load(out, layout.joint_names)
+    # EgoPose's action is centred on the mean true pose of its training takes (a_ref)
+    mean = layout.joint_angles(refs[0].gt_qpos).mean(axis=0)
+    np.testing.assert_allclose(trained["env_config"]["action_ref"], mean)
     untrained = dict(trained, policy={k: torch.zeros_like(v) if k.endswith(
         ("4.weight", "4.bias")) else v for k, v in trained["policy"].items()})
     before = _mean_return(untrained, refs, layout, [(0, 40)])

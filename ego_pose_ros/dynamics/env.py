@@ -53,6 +53,9 @@ class EnvConfig:
     # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
     # from before it gets the default
     failsafe: FailSafe = field(default_factory=FailSafe)
+    # egopose: the hinge angles its absolute action is centred on (EgoPose's a_ref, the mean
+    # training pose; empty: the zero pose, as checkpoints from before it were trained)
+    action_ref: tuple = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -61,6 +64,7 @@ class EnvConfig:
     def from_dict(cls, d: dict) -> "EnvConfig":
         d = dict(d)
         d["start_frames"] = tuple(d.get("start_frames", ()))
+        d["action_ref"] = tuple(d.get("action_ref", ()))
         if "weights" in d:
             d["weights"] = rw.RewardWeights(**d["weights"])
         if isinstance(d.get("failsafe"), dict):
@@ -69,11 +73,15 @@ class EnvConfig:
 
 
 def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
-                  kin_qpos: np.ndarray) -> np.ndarray:
+                  kin_qpos: np.ndarray, action_ref=()) -> np.ndarray:
     """The PD target of every hinge (..., J) for actions (..., J) and kinematic poses
-    (..., nq): the kinematic pose plus the residual (ours) or the action itself (egopose),
-    within the joint ranges."""
-    base = kin_qpos[..., layout.joint_qpos] if variant == "ours" else 0.0
+    (..., nq): the kinematic pose plus the residual (ours), or the action about
+    ``action_ref`` (egopose: its a_ref, the mean training pose; empty: about zero), within
+    the joint ranges."""
+    if variant == "ours":
+        base = kin_qpos[..., layout.joint_qpos]
+    else:
+        base = np.asarray(action_ref, float) if len(action_ref) else 0.0
     return np.clip(base + action, layout.joint_range[:, 0], layout.joint_range[:, 1])
 
 
@@ -133,7 +141,7 @@ def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
         raise RuntimeError("call reset() before step()")
     L, cfg = envs[0].layout, envs[0].config
     kin = np.stack([e.ref.kin_qpos[e.t + 1] for e in envs])
-    targets = target_angles(envs[0].variant, L, actions, kin)
+    targets = target_angles(envs[0].variant, L, actions, kin, cfg.action_ref)
     fell = np.empty(len(envs), bool)
     for i, e in enumerate(envs):
         fell[i] = e.sim.step(targets[i])

@@ -1,11 +1,14 @@
-"""`ego_pose evaluate-policy`: the physics policy on a split, beside zero-residual PD tracking.
+"""`ego_pose evaluate-policy`: the physics policy on a split, beside zero-residual PD tracking;
+`ego_pose sweep-failsafe`: the fail-safe's thresholds measured on a split.
 
-Each take runs as it would online: the regressor's kinematic pose from the take's flow (from
-the first frame's true root position and heading, as PoseReg is scored), the objects placed
+Each take runs as it would online: the regressor's kinematic pose from the take's flow, each
+frame placed on its VIO camera pose (kinematic/infer.py, take_targets), the objects placed
 where the marker-based object-pose estimator first sees them (on the VIO camera pose), the
-humanoid started from the kinematic pose of frame 0, and a fall resetting it to the kinematic
-pose of that frame, which is the root trajectory the policy follows. The zero-residual row is the same loop with a zero action: plain PD tracking
-of the same kinematic targets. ``fall_resets`` is the mean number of resets per take.
+humanoid started from the kinematic pose of frame 0, and a fall or the fail-safe
+(dynamics/failsafe.py) resetting it to the kinematic pose of that frame. The zero-residual
+row is the same loop with a zero action: plain PD tracking of the same kinematic targets.
+``fall_resets`` is the mean number of physical falls per take, ``failsafe_resets`` the
+fail-safe's resets.
 """
 
 from __future__ import annotations
@@ -162,4 +165,65 @@ def format_table(result: dict) -> str:
             row = result[name][action]
             lines.append(f"{action:8s} {name:14s} " + " ".join(f"{row[k]:11.3f}"
                                                                for k in TABLE_KEYS))
+    return "\n".join(lines)
+
+
+SWEEP_TILTS_DEG = (0.0, 10.0, 15.0, 20.0, 30.0, 45.0)
+SWEEP_HEADS_M = (0.0, 0.2, 0.3, 0.5, 1.0)
+
+
+def sweep_failsafe(data_dir: str | Path, policy: str | Path | None = None,
+                   split: str = "train", takes: int | None = 24,
+                   kinematic: str | Path | None = None, tilts=SWEEP_TILTS_DEG,
+                   heads=SWEEP_HEADS_M, progress: bool = False) -> dict:
+    """Every (tilt, head) pair of fail-safe thresholds (0: that test off) on the first
+    ``takes`` takes of a split, the policy (None: zero-residual PD) otherwise unchanged:
+    E_root, E_mpjpe, falls and fail-safe resets per take, each the mean over the takes.
+    ``best``: the pair of lowest E_mpjpe (the world-frame error a user sees)."""
+    from tqdm import tqdm
+
+    from ego_pose_ros.dynamics.failsafe import FailSafe
+
+    data_dir = Path(data_dir)
+    model = load_model()
+    layout = JointLayout.from_model(model)
+    base = PolicyRunner.from_checkpoint(policy, layout) if policy else PolicyRunner(None, layout)
+    sel = None if split == "all" else split
+    paths = take_paths(data_dir, sel)
+    refs = reference_paths(data_dir, sel, kinematic, progress=progress)
+    if takes:
+        paths, refs = paths[:takes], refs[:takes]
+    loaded = [(TakeReference.load(r), object_estimates(p, layout,
+                                                       data_dir / "cache" / "objects"))
+              for p, r in zip(paths, refs)]
+    rows = []
+    pairs = [(t, h) for t in tilts for h in heads]
+    for tilt, head in tqdm(pairs, unit="setting", disable=not progress):
+        config = dataclasses.replace(base.env_config, failsafe=FailSafe(tilt, head))
+        runner = PolicyRunner(base.payload, layout, config)
+        acc = {k: [] for k in ("E_root", "E_mpjpe", "fall_resets", "failsafe_resets")}
+        for ref, estimates in loaded:
+            qpos, falls, resets = run_take(runner, ref, estimates)
+            m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
+            acc["E_root"].append(m["E_root"])
+            acc["E_mpjpe"].append(m["E_mpjpe"])
+            acc["fall_resets"].append(falls)
+            acc["failsafe_resets"].append(resets)
+        rows.append({"max_tilt_deg": tilt, "max_head_m": head,
+                     **{k: float(np.mean(v)) for k, v in acc.items()}})
+    best = min(rows, key=lambda r: r["E_mpjpe"])
+    return {"split": split, "takes": len(loaded), "policy": str(policy or "zero_residual"),
+            "rows": rows, "best": best}
+
+
+def format_sweep(result: dict) -> str:
+    lines = [f"fail-safe sweep: {result['policy']} on {result['takes']} takes of split "
+             f"{result['split']} (0: that test off; means per take)",
+             f"{'tilt deg':>9s} {'head m':>7s} {'E_root':>8s} {'E_mpjpe':>8s} {'falls':>7s} "
+             f"{'resets':>7s}"]
+    for r in result["rows"]:
+        mark = "  <- lowest E_mpjpe" if r is result["best"] or r == result["best"] else ""
+        lines.append(f"{r['max_tilt_deg']:9.1f} {r['max_head_m']:7.2f} {r['E_root']:8.3f} "
+                     f"{r['E_mpjpe']:8.1f} {r['fall_resets']:7.2f} {r['failsafe_resets']:7.2f}"
+                     + mark)
     return "\n".join(lines)

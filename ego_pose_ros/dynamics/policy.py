@@ -246,7 +246,8 @@ class PolicyRunner:
             self._rebuild(list(objects))
         a = self.action(kin_qpos, kin_joint_vel, phi)
         variant = "ours" if self.variant == "zero_residual" else self.variant
-        fell = self.sim.step(target_angles(variant, self.layout, a, kin_qpos))
+        fell = self.sim.step(target_angles(variant, self.layout, a, kin_qpos,
+                                           self.env_config.action_ref))
         L, d = self.layout, self.sim.data
         unsafe = not fell and bool(self.env_config.failsafe.triggered(
             L.root_quat(d.qpos[:L.nq]), L.root_quat(kin_qpos),

@@ -18,6 +18,7 @@ to ``<out>.curves.png``, and the per-iteration log to ``<out>.train.json``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import multiprocessing as mp
@@ -35,6 +36,7 @@ from ego_pose_ros.atomic import replacing
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics.env import EgoPoseEnv, EgoPoseVectorEnv, EnvConfig
+from ego_pose_ros.dynamics.failsafe import FailSafe
 from ego_pose_ros.dynamics.reference import TakeReference
 from ego_pose_ros.dynamics.reward import TERMS
 
@@ -88,6 +90,10 @@ class PPOConfig:
     ground truth (EnvConfig)."""
     root_target: bool = True
     """The kinematic root relative to the simulated one in the state (ObservationLayout)."""
+    failsafe_tilt_deg: float = 20.0
+    """Episode ends when the root tilt is this far from the kinematic pose's (FailSafe)."""
+    failsafe_head_m: float = 0.5
+    """Episode ends when the head camera is this far from the VIO camera (FailSafe)."""
     checkpoint_every: int = 10
     threads: int = 2
     """torch CPU threads of the main process (its update), without ``parallel_update``."""
@@ -116,7 +122,8 @@ class PPOConfig:
         return EnvConfig(horizon=self.horizon, max_root_error_m=self.max_root_error_m,
                          start_frames=tuple(self.start_frames),
                          kinematic_init_fraction=self.kinematic_init_fraction,
-                         root_target=self.root_target)
+                         root_target=self.root_target,
+                         failsafe=FailSafe(self.failsafe_tilt_deg, self.failsafe_head_m))
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,
@@ -172,8 +179,12 @@ def vectorised(env, num_envs: int):
                                     autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 
 
+END_REASONS = ("window_end", "fall", "failsafe", "lost")  # why an episode ended
+
+
 def _step_values(info: dict, done: np.ndarray, names) -> tuple[np.ndarray, np.ndarray]:
-    """(reward terms (K, len(names)), falls (K,)) of the step a vector environment just took.
+    """(reward terms (K, len(names)), end reasons (K,): an index into END_REASONS, which is
+    only meaningful where an episode ended) of the step a vector environment just took.
     gymnasium's vector environments keep the step's info of an environment they reset in the
     same step under ``final_info``."""
     final = info.get("final_info") if done.any() else None
@@ -188,7 +199,11 @@ def _step_values(info: dict, done: np.ndarray, names) -> tuple[np.ndarray, np.nd
         return np.where(done, get(final), now)
 
     terms = np.stack([value(lambda d, t=t: d["reward_terms"][t]) for t in names], axis=-1)
-    return terms, value(lambda d: d["fell"])
+    reason = np.zeros(len(done), int)
+    for code, key in ((3, "lost"), (2, "failsafe"), (1, "fell")):  # a fall names the end
+        flags = value(lambda d, k=key: np.asarray(d.get(k, np.zeros(len(done), bool))))
+        reason = np.where(np.asarray(flags, bool), code, reason)
+    return terms, reason
 
 
 def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
@@ -233,13 +248,14 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
             done = term | trunc
             buf["obs"][k], buf["act"][k], buf["rew"][k] = obs, a, r
             buf["next_obs"][k] = nobs
-            buf["terms"][k], fell = _step_values(info, done, names)
+            buf["terms"][k], reason = _step_values(info, done, names)
             buf["term"][k], buf["end"][k] = term, done
             ep_ret += r
             ep_len += 1
             for i in np.flatnonzero(done):
                 buf["next_obs"][k, i] = info["final_obs"][i]  # the episode's own last one
-                episodes.append((float(ep_ret[i]), int(ep_len[i]), bool(fell[i])))
+                episodes.append((float(ep_ret[i]), int(ep_len[i]), bool(reason[i] == 1),
+                                 END_REASONS[int(reason[i]) if term[i] else 0]))
                 ep_ret[i], ep_len[i] = 0.0, 0
             obs = nobs
         buf["end"][-1] = 1.0
@@ -343,10 +359,29 @@ def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv
 
 def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
                  log=print, meta: dict | None = None) -> dict:
-    """Imitation training (stage 2) over the take references ``ref_paths``."""
+    """Imitation training (stage 2) over the take references ``ref_paths``. The EgoPose
+    baseline's action is centred on the mean true pose of these takes (its a_ref)."""
+    env_config = cfg.env_config()
+    if cfg.variant == "egopose":
+        env_config = dataclasses.replace(env_config, action_ref=tuple(
+            float(v) for v in mean_joint_angles(ref_paths)))
     make_env = functools.partial(imitation_env, [str(r) for r in ref_paths], cfg.variant,
-                                 cfg.env_config().to_dict())
-    return train_ppo(make_env, out, cfg, _plain(cfg.env_config().to_dict()), resume, log, meta)
+                                 env_config.to_dict())
+    return train_ppo(make_env, out, cfg, _plain(env_config.to_dict()), resume, log, meta)
+
+
+def mean_joint_angles(ref_paths: list[Path]) -> np.ndarray:
+    """(J,) the mean true hinge angles over every frame of the takes."""
+    from ego_pose_ros.humanoid.layout import JointLayout
+    from ego_pose_ros.humanoid.model import load_model
+
+    layout = JointLayout.from_model(load_model())
+    total, frames = np.zeros(layout.num_joints), 0
+    for path in ref_paths:
+        angles = layout.joint_angles(TakeReference.load(Path(path)).gt_qpos)
+        total += angles.sum(axis=0)
+        frames += len(angles)
+    return total / max(frames, 1)
 
 
 def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
@@ -470,6 +505,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                 "episode_return": float(np.mean([e[0] for e in episodes])) if episodes else None,
                 "episode_length": float(np.mean([e[1] for e in episodes])) if episodes else None,
                 "episodes": len(episodes), "falls": int(sum(e[2] for e in episodes)),
+                "ends": {r: sum(e[3] == r for e in episodes) for r in END_REASONS},
                 **{t: float(x) for t, x in zip(names, terms)},
                 "value_loss": v_loss_sum / steps, "policy_loss": pi_loss_sum / steps,
                 "clip_fraction": clip_frac / steps, "collect_s": t_collect,
@@ -477,7 +513,9 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                 "wall_minutes": elapsed() / 60}
             history.append(row)
             log(f"it {it:4d}  reward {row['reward']:.3f}  ep_len {row['episode_length'] or 0:5.1f}"
-                f"  falls {row['falls']:3d}/{row['episodes']:3d}  v_loss {row['value_loss']:.4f}"
+                f"  falls {row['falls']:3d}/{row['episodes']:3d}  failsafe "
+                f"{row['ends']['failsafe']:3d}  lost {row['ends']['lost']:3d}"
+                f"  v_loss {row['value_loss']:.4f}"
                 f"  clip {row['clip_fraction']:.3f}  {row['samples_per_s']:.0f} samples/s"
                 f"  {row['wall_minutes']:.1f} min")
             if it % cfg.checkpoint_every == 0:
