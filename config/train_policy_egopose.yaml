@@ -6,7 +6,7 @@ seed: 0
 workers: 1
 samples_per_iter: 4096
 iterations: 2000
-max_minutes: 75.0
+max_minutes: 40.0
 epochs: 5
 minibatch: 1024
 gamma: 0.95
@@ -23,6 +23,8 @@ horizon: 90
 kinematic_init_fraction: 0.5
 root_target: true
 max_root_error_m: 0.5
+failsafe_tilt_deg: 20.0
+failsafe_head_m: 0.5
 checkpoint_every: 10
 threads: 1
 parallel_update: true

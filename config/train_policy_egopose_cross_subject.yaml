@@ -25,6 +25,8 @@ horizon: 90
 kinematic_init_fraction: 0.5
 root_target: true
 max_root_error_m: 0.5
+failsafe_tilt_deg: 20.0
+failsafe_head_m: 0.5
 checkpoint_every: 10
 threads: 1
 parallel_update: true

@@ -242,7 +242,8 @@ def _sweep_failsafe(args: argparse.Namespace) -> int:
 
     try:
         result = sweep_failsafe(args.data, args.policy, args.split, args.takes or None,
-                                args.kinematic, progress=not args.json)
+                                args.kinematic, progress=not args.json,
+                                max_resets=args.max_resets)
     except (ValueError, RecordingError, CheckpointError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -457,6 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="train", choices=("train", "test", "all"))
     p.add_argument("--takes", type=int, default=24,
                    help="the first K takes of the split (default 24; 0: all)")
+    p.add_argument("--max-resets", type=float, default=12.0,
+                   help="choose the lowest E_mpjpe among settings with at most this many "
+                        "resets and falls per take (default 12: two a second)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_sweep_failsafe)
 

@@ -165,4 +165,7 @@ def test_the_failsafe_sweep_measures_each_setting(sample_data, sample_refs):
     assert (off["max_tilt_deg"], on["max_tilt_deg"]) == (0.0, 20.0) and result["takes"] == 2
     assert off["failsafe_resets"] == 0.0 < on["failsafe_resets"]
     assert result["best"] in result["rows"]
-    assert "lowest E_mpjpe" in format_sweep(result)
+    assert "<- chosen" in format_sweep(result)
+    strict = sweep_failsafe(sample_data, None, "all", 2, tilts=(0.0, 20.0), heads=(0.0,),
+                            max_resets=0.0)
+    assert strict["best"]["max_tilt_deg"] == 0.0  # the only setting without resets

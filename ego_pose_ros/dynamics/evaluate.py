@@ -175,11 +175,14 @@ SWEEP_HEADS_M = (0.0, 0.2, 0.3, 0.5, 1.0)
 def sweep_failsafe(data_dir: str | Path, policy: str | Path | None = None,
                    split: str = "train", takes: int | None = 24,
                    kinematic: str | Path | None = None, tilts=SWEEP_TILTS_DEG,
-                   heads=SWEEP_HEADS_M, progress: bool = False) -> dict:
+                   heads=SWEEP_HEADS_M, progress: bool = False,
+                   max_resets: float = 12.0) -> dict:
     """Every (tilt, head) pair of fail-safe thresholds (0: that test off) on the first
     ``takes`` takes of a split, the policy (None: zero-residual PD) otherwise unchanged:
     E_root, E_mpjpe, falls and fail-safe resets per take, each the mean over the takes.
-    ``best``: the pair of lowest E_mpjpe (the world-frame error a user sees)."""
+    ``best``: the pair of lowest E_mpjpe (the world-frame error a user sees) among those
+    with at most ``max_resets`` resets and falls per take (a fail-safe that fires every few
+    frames lowers the error by replaying the kinematic pose, not by simulating)."""
     from tqdm import tqdm
 
     from ego_pose_ros.dynamics.failsafe import FailSafe
@@ -211,18 +214,20 @@ def sweep_failsafe(data_dir: str | Path, policy: str | Path | None = None,
             acc["failsafe_resets"].append(resets)
         rows.append({"max_tilt_deg": tilt, "max_head_m": head,
                      **{k: float(np.mean(v)) for k, v in acc.items()}})
-    best = min(rows, key=lambda r: r["E_mpjpe"])
+    allowed = [r for r in rows if r["fall_resets"] + r["failsafe_resets"] <= max_resets]
+    best = min(allowed or rows, key=lambda r: r["E_mpjpe"])
     return {"split": split, "takes": len(loaded), "policy": str(policy or "zero_residual"),
-            "rows": rows, "best": best}
+            "max_resets": max_resets, "rows": rows, "best": best}
 
 
 def format_sweep(result: dict) -> str:
     lines = [f"fail-safe sweep: {result['policy']} on {result['takes']} takes of split "
-             f"{result['split']} (0: that test off; means per take)",
+             f"{result['split']} (0: that test off; means per take; the mark: lowest E_mpjpe "
+             f"with at most {result.get('max_resets', 12.0):g} resets and falls per take)",
              f"{'tilt deg':>9s} {'head m':>7s} {'E_root':>8s} {'E_mpjpe':>8s} {'falls':>7s} "
              f"{'resets':>7s}"]
     for r in result["rows"]:
-        mark = "  <- lowest E_mpjpe" if r is result["best"] or r == result["best"] else ""
+        mark = "  <- chosen" if r == result["best"] else ""
         lines.append(f"{r['max_tilt_deg']:9.1f} {r['max_head_m']:7.2f} {r['E_root']:8.3f} "
                      f"{r['E_mpjpe']:8.1f} {r['fall_resets']:7.2f} {r['failsafe_resets']:7.2f}"
                      + mark)

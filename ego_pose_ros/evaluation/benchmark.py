@@ -379,6 +379,18 @@ def checks(result: dict) -> list[str]:
                for a in actions if ours[a]["E_joint"] > 1.1 * result["poseReg"][a]["E_joint"]]
         out.append("- ours within 10% of PoseReg on E_joint: "
                    + ("yes" if not bad else "no: " + "; ".join(bad)))
+    if "poseReg_vio" in result:
+        vio = result["poseReg_vio"]
+        bad = [f"{a} ({ours[a]['E_root']:.3f} vs {vio[a]['E_root']:.3f})"
+               for a in actions if ours[a]["E_root"] > 1.1 * vio[a]["E_root"]]
+        out.append("- ours within 10% of PoseReg placed on VIO on E_root: "
+                   + ("yes" if not bad else "no: " + "; ".join(bad)))
+        for k in ("foot_skate_mm", "penetration_mm"):
+            bad = [f"{a} ({ours[a][k]:.2f} vs {vio[a][k]:.2f})" for a in actions
+                   if ours[a][k] is not None and vio[a][k] is not None
+                   and ours[a][k] >= vio[a][k]]
+            out.append(f"- ours below PoseReg placed on VIO on {k}: "
+                       + ("yes" if not bad else "no: " + "; ".join(bad)))
     if "ours_finetuned" in result:
         f = result["ours_finetuned"]
         bad = [f"{a} ({f[a]['E_root']:.3f} vs {ours[a]['E_root']:.3f})"
