@@ -137,3 +137,17 @@ def test_a_cross_subject_table_from_models_that_saw_the_subjects_says_so(evaluat
     run["meta"]["models_trained_on"] = held_out
     text = B.format_results(single)
     assert "never saw these subjects" in text and "NOT a cross-subject" not in text
+
+
+def test_the_kinematic_rows_are_evaluate_kinematics_numbers(evaluated, sample_data):
+    """One code path for the regressor's poses: the benchmark's poseReg and poseReg_vio rows
+    are `ego_pose evaluate-kinematic`'s model and model_vio on the same takes."""
+    from ego_pose_ros.kinematic.evaluate import evaluate_kinematic
+
+    _, result = evaluated
+    kin = evaluate_kinematic(sample_data, None, "all")
+    for bench_name, kin_name in (("poseReg", "model"), ("poseReg_vio", "model_vio")):
+        for action in ("sit", "push"):
+            for k in ("E_root", "E_joint", "E_mpjpe"):
+                assert result[bench_name][action][k] == pytest.approx(
+                    kin[kin_name][action][k], rel=1e-9), (bench_name, action, k)
