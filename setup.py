@@ -12,6 +12,7 @@ setup(
     packages=find_packages(exclude=["test", "test.*"]),
     package_data={
         package_name: ["data/cmu/*.bvh", "data/cmu/*.md", "data/cmu/*.csv",
+                       "data/cmu_turns/*.bvh", "data/cmu_turns/*.md",
                        "checkpoints/*.pt", "checkpoints/*.md", "checkpoints/*.png",
                        "checkpoints/*.json"],
         f"{package_name}.humanoid": ["assets/*.xml"],

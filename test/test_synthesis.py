@@ -7,22 +7,32 @@ import numpy as np
 import pytest
 
 from ego_pose_ros.dataset import takes as T
+from ego_pose_ros.dataset.turns import load_turns, smoothed_heading
 from ego_pose_ros.dataset.vio import VioNoise, simulate_vio
-from ego_pose_ros.dataset.walks import WalkFeatures, chain, heading, integrate
+from ego_pose_ros.dataset.walks import WalkFeatures, chain, heading, integrate, mirror, splice
 from ego_pose_ros.humanoid.kinematics import forward_kinematics
 from ego_pose_ros.scene.assemble import build_scene, deepest_penetration, marker_frame
 from ego_pose_ros.scene.objects import make_chair, make_obstacle
 
+TAKE_LENGTHS = {"walk": (180, 180), "avoid": (180, 180), "push": (180, 180),
+                "sit": (190, 300)}  # a sit take turns round and sits: 6.5-10 s
+
 
 @pytest.fixture(scope="module")
-def walks07(retargeted, layout):
-    return [WalkFeatures.from_motion(r.motion, layout) for name, r in sorted(retargeted.items())
+def walks07(retargeted, layout, model):
+    return [WalkFeatures.from_motion(r.motion, layout, model)
+            for name, r in sorted(retargeted.items())
             if name.startswith("07_") and name != "07_12"]
 
 
 @pytest.fixture(scope="module")
-def builder(model, layout, walks07):
-    return T.TakeBuilder(model, layout, walks07, "07")
+def turns(model, layout):
+    return load_turns(None, model, layout)
+
+
+@pytest.fixture(scope="module")
+def builder(model, layout, walks07, turns):
+    return T.TakeBuilder(model, layout, walks07, "07", turns)
 
 
 def build(builder, action, seed):
@@ -33,6 +43,16 @@ def build(builder, action, seed):
         except T.TakeRejected:
             continue
     raise AssertionError(f"no valid {action} take in 20 draws")
+
+
+def planted_slip_mm(model, layout, qpos, planted):
+    """Mean horizontal motion (mm/frame) of each foot's sole centre over the frame pairs
+    where ``planted`` (T, 2; walks.FEET order) says it is planted in both."""
+    sites = forward_kinematics(model, qpos).site_pos[:, layout.foot_site_ids]
+    soles = sites.reshape(len(qpos), 2, -1, 3).mean(axis=2)
+    both = planted[1:] & planted[:-1]
+    slide = np.linalg.norm(np.diff(soles[..., :2], axis=0), axis=-1)
+    return float(slide[both].mean() * 1000)
 
 
 def test_replaying_features_reproduces_the_clip(retargeted, layout):
@@ -68,7 +88,9 @@ def test_chained_clips_stay_continuous(walks07):
 def test_every_action_builds_a_valid_take(builder, model, layout, action):
     take = build(builder, action, [5, T.ACTIONS.index(action)])
     assert take.action == action and take.subject == "07"
-    assert 170 <= take.num_frames <= 220  # about 6 s at 30 fps
+    lo, hi = TAKE_LENGTHS[action]
+    assert lo <= take.num_frames <= hi
+    assert all(c.startswith("07_") for c in take.source_clips)  # the walker's own clips
     assert take.qpos.shape == (take.num_frames, layout.nq) and np.isfinite(take.qpos).all()
     start = layout.root_pos(take.qpos[0])[:2]
     assert np.linalg.norm(start) <= T.START_RADIUS_M + 1e-9
@@ -87,6 +109,108 @@ def test_every_action_builds_a_valid_take(builder, model, layout, action):
         assert take.synthetic_ranges()[-1][1] == take.num_frames - 1
     else:
         assert not take.synthetic.any()
+
+
+def test_pivoting_keeps_the_planted_foot_where_the_walk_puts_it(walks07, model, layout):
+    """The same added yaw rate turned about the root drags the planted sole round the pelvis;
+    turned about the planted sole it leaves it where the captured walk puts it."""
+    f = chain(walks07, 320, np.random.default_rng(0))
+    n = 300
+    rate = np.full(n, 0.8)
+    planted = f.planted[:n]
+    straight = planted_slip_mm(model, layout, integrate(f, [0, 0], 0.0, np.ones(n)).qpos(layout),
+                               planted)
+    about_root = integrate(f, [0, 0], 0.0, np.ones(n), rate)
+    pivoted = integrate(f, [0, 0], 0.0, np.ones(n), rate, pivot=True)
+    root_slip = planted_slip_mm(model, layout, about_root.qpos(layout), planted)
+    pivot_slip = planted_slip_mm(model, layout, pivoted.qpos(layout), planted)
+    assert root_slip > straight + 1.0
+    assert pivot_slip == pytest.approx(straight, abs=0.2)
+    # the same turn in all, none of it in double support
+    assert pivoted.yaw[-1] == pytest.approx(about_root.yaw[-1], abs=np.radians(3.0))
+    assert np.all(pivoted.added_yaw[:-1][planted[1:].all(axis=1)] == 0.0)
+
+
+def test_added_yaw_is_capped(walks07):
+    f = walks07[0]
+    n = 60
+    capped = integrate(f, [0, 0], 0.0, np.ones(n), np.full(n, 3.0), pivot=True,
+                       max_rate=T.SYNTH_MAX_RATE)
+    assert np.abs(capped.added_yaw).max() * 30.0 == pytest.approx(T.SYNTH_MAX_RATE)
+
+
+def test_mirroring_turns_left_into_right(turns, layout, model):
+    turn = next(t for t in turns if t.name == "16_17")
+    twin = mirror(turn.features, layout)
+    np.testing.assert_allclose(smoothed_heading(twin), -smoothed_heading(turn.features))
+    back = mirror(twin, layout)
+    np.testing.assert_allclose(back.angles, turn.features.angles, atol=1e-12)
+    # the mirrored clip's left foot does what the right one did, on the other side
+    np.testing.assert_allclose(twin.feet[:, 1] * [1, -1], turn.features.feet[:, 0])
+    np.testing.assert_array_equal(twin.planted[:, 1], turn.features.planted[:, 0])
+
+
+def test_splicing_a_walk_into_a_real_turn_keeps_the_turn(walks07, turns):
+    turn = next(t for t in turns if t.name == "16_20")
+    out, i, j = splice(walks07[0], (40, 70), turn.features, (turn.start - 40, turn.start - 10))
+    first, last = i + turn.start - j, i + turn.end - j
+    assert 40 <= i < 70 and j < turn.start - 9
+    np.testing.assert_array_equal(out.turn[first:last + 1], turn.features.turn[turn.start:
+                                                                               turn.end + 1])
+    np.testing.assert_array_equal(out.angles[first:], turn.features.angles[turn.start:])
+
+
+@pytest.mark.parametrize("action", ["walk", "avoid"])
+def test_real_turns_are_left_as_captured_and_synthesised_ones_capped(builder, layout, turns,
+                                                                    action):
+    take = build(builder, action, [11, 0])
+    assert take.info["real_turns"]
+    cap = T.SYNTH_MAX_RATE / T.FPS
+    assert np.abs(take.added_yaw).max() <= cap + 1e-12
+    yaw = np.unwrap(heading(layout.root_quat(take.qpos)))
+    for turn in take.info["real_turns"]:
+        first, last = turn["frames"]
+        assert not take.steered[max(0, first - 1):last + 1].any()
+        if last == take.num_frames - 1:
+            continue  # a turn the take ends in
+        clip = next(t for t in turns if t.name == turn["clip"])
+        captured = np.sum(clip.features.turn[clip.start:clip.end])
+        assert yaw[last] - yaw[first] == pytest.approx(captured, abs=1e-6)
+
+
+def test_takes_are_deterministic_in_their_seed(builder, model, layout, walks07, turns):
+    """Take i comes from its own random stream: the same stream gives the same take whatever
+    was built before, in this builder or a fresh one."""
+    for action in ("avoid", "sit"):  # real turns, the stepping turn and IK
+        first = build(builder, action, [21, 4])
+        build(builder, "walk", [99, 1])  # something else in between
+        again = build(T.TakeBuilder(model, layout, walks07, "07", turns), action, [21, 4])
+        np.testing.assert_array_equal(first.qpos, again.qpos)
+        np.testing.assert_array_equal(first.added_yaw, again.added_yaw)
+        assert first.info == again.info
+
+
+def test_sit_turns_round_for_real_then_steps_round_on_planted_feet(builder, model, layout):
+    take = build(builder, "sit", [6, 2])
+    (turn,) = take.info["real_turns"]
+    assert turn["clip"].startswith("47_01")
+    assert T.SIT_REAL_TURN_DEG[0] <= abs(turn["turned_deg"]) <= T.SIT_REAL_TURN_DEG[1] + 10
+    start = take.synthetic_ranges()[0][0]
+    steps = int(np.ceil(abs(take.info["stepping_turn_deg"]) / T.STEP_TURN_MAX_DEG))
+    assert abs(take.info["stepping_turn_deg"]) / max(2, steps) <= T.STEP_TURN_MAX_DEG
+    # in each step one ankle stays put (to the IK's tolerance) while the other steps
+    poses = forward_kinematics(model, take.qpos[start - 1:start + max(2, steps) * T.STEP_FRAMES])
+    ankles = poses.body_pos[:, [model.body("l_foot").id, model.body("r_foot").id]]
+    for k in range(max(2, steps)):
+        a = ankles[k * T.STEP_FRAMES:(k + 1) * T.STEP_FRAMES + 1]
+        moved = np.linalg.norm(a - a[0], axis=2).max(axis=0)
+        assert moved.min() < 0.01 and moved.max() > 0.05
+
+
+def test_sit_takes_turn_round_without_turn_data(model, layout, walks07):
+    take = build(T.TakeBuilder(model, layout, walks07, "07"), "sit", [6, 3])
+    assert take.info["real_turns"] == [] and abs(take.info["stepping_turn_deg"]) > 170
+    assert TAKE_LENGTHS["sit"][0] <= take.num_frames <= TAKE_LENGTHS["sit"][1]
 
 
 def test_sitting_rests_the_pelvis_on_the_seat(builder, model, layout):

@@ -9,7 +9,9 @@ reproduces the same ground truth.
 
 Splits (both in the manifest): ``split`` is 80/20 train/test by take within each subject;
 ``cross_subject_split`` is test for the subjects in CROSS_SUBJECT_TEST and train for the
-others, for cross-subject evaluation.
+others, for cross-subject evaluation. The real turning trials (``turns_dir``, two other CMU
+subjects) are spliced into takes of every subject and both splits: a take's ``subject`` and
+``source_clips`` are its walker's, ``real_turns`` names the trials and frames of the turns.
 """
 
 from __future__ import annotations
@@ -26,12 +28,13 @@ import numpy as np
 
 from ego_pose_ros.atomic import write_text_atomic
 from ego_pose_ros.dataset.takes import ACTIONS, FPS, TAKE_FRAMES, Take, TakeRejected  # noqa: F401
+from ego_pose_ros.dataset.turns import turns_dir as shipped_turns_dir
 
 CROSS_SUBJECT_TEST = ("02", "05", "06")
 TEST_EVERY = 5  # within a subject, every 5th take is a test take (80/20)
 MAX_DRAWS = 40  # rejected draws before a take is given up
 STAMP_BASE_NS = 1_735_689_600 * 10**9  # 2025-01-01T00:00:00Z: frame 0 of every take
-MANIFEST_VERSION = 1
+MANIFEST_VERSION = 2  # 2: real turns, pivoting capped steering
 
 
 class GenerateError(ValueError):
@@ -50,12 +53,16 @@ class GenerateConfig:
     height: int = 120
     compressed: bool = True
     vio_noise: bool = True
+    turns_dir: str | None = str(shipped_turns_dir())
+    """Folder of real turning trials (MotionBuilder-friendly CMU BVH) spliced into the takes;
+    None: every turn is synthesised (pivoting, capped)."""
 
-    def parameters(self, clips: dict[str, str]) -> dict:
+    def parameters(self, clips: dict[str, str], turn_clips: dict[str, str]) -> dict:
         """What makes a data set this data set (compared when resuming)."""
         return {"takes": self.takes, "seed": self.seed, "actions": list(self.actions),
                 "size": [self.width, self.height], "compressed": self.compressed,
-                "vio_noise": self.vio_noise, "clips": clips, "version": MANIFEST_VERSION}
+                "vio_noise": self.vio_noise, "clips": clips, "turn_clips": turn_clips,
+                "version": MANIFEST_VERSION}
 
 
 def stamp_ns(frame: int) -> int:
@@ -126,10 +133,25 @@ def _load_clips(bvh_dir: Path):
     return model, layout, walks, excluded
 
 
-def _init_worker(bvh_dir: str) -> None:
+def _load_turns(turns_dir: str | None, model, layout) -> list:
+    """The real turns (turns.load_turns) of ``turns_dir``, none for None."""
+    from ego_pose_ros.dataset.turns import load_turns
+    from ego_pose_ros.motion.bvh import BvhError
+
+    if turns_dir is None:
+        return []
+    try:
+        return load_turns(turns_dir, model, layout)
+    except (BvhError, ValueError) as exc:
+        raise GenerateError(f"cannot use the turning trials in {turns_dir}: {exc}") from exc
+
+
+def _init_worker(bvh_dir: str, turns_dir: str | None = None) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     model, layout, walks, excluded = _load_clips(Path(bvh_dir))
-    _WORKER.update(model=model, layout=layout, walks=walks, excluded=excluded, builders={})
+    turns = _load_turns(turns_dir, model, layout)
+    _WORKER.update(model=model, layout=layout, walks=walks, excluded=excluded, turns=turns,
+                   builders={})
 
 
 def _builder(subject: str):
@@ -138,7 +160,7 @@ def _builder(subject: str):
     builders = _WORKER["builders"]
     if subject not in builders:
         builders[subject] = TakeBuilder(_WORKER["model"], _WORKER["layout"],
-                                        _WORKER["walks"][subject], subject)
+                                        _WORKER["walks"][subject], subject, _WORKER["turns"])
     return builders[subject]
 
 
@@ -169,6 +191,8 @@ def make_take(job: tuple[dict, dict]) -> dict:
         "source_clips": sorted(set(take.source_clips)),
         "frames": take.num_frames,
         "synthetic_ranges": take.synthetic_ranges(),
+        "steered_ranges": take.steered_ranges(),
+        "real_turns": take.info.get("real_turns", []),
         "objects": [{"name": o.name, "kind": o.kind, "marker_id": o.marker_id}
                     for o in take.objects],
         "rejected_draws": rejected,
@@ -193,6 +217,14 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
     clips = _clip_digests(bvh_dir)
     if not clips:
         raise GenerateError(f"--bvh-dir {bvh_dir}: expected BVH files (*.bvh), found none")
+    turn_clips = {}
+    if config.turns_dir is not None:
+        turns_dir = Path(config.turns_dir)
+        turn_clips = _clip_digests(turns_dir) if turns_dir.is_dir() else {}
+        if not turn_clips:
+            found = "no BVH files" if turns_dir.is_dir() else "nothing"
+            raise GenerateError(f"turns_dir {turns_dir}: expected a folder of BVH turning "
+                                f"trials, found {found}")
     if config.takes < 1:
         raise GenerateError(f"--takes must be at least 1, found {config.takes}")
     unknown = [a for a in config.actions if a not in ACTIONS]
@@ -202,7 +234,7 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
     if config.width < 160 or config.height < 120:
         raise GenerateError(f"--size must be at least 160x120, found "
                             f"{config.width}x{config.height}")
-    params = config.parameters(clips)
+    params = config.parameters(clips, turn_clips)
     manifest_path = out / "manifest.json"
     if out.exists() and not out.is_dir():
         raise GenerateError(f"--out {out}: expected a folder, found a file")
@@ -221,12 +253,13 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
                                 "arguments to resume it")
     out.mkdir(parents=True, exist_ok=True)
 
-    _init_worker(str(bvh_dir))
+    _init_worker(str(bvh_dir), config.turns_dir)
     usable = {s: sorted({src for w in ws for src in w.source})
               for s, ws in _WORKER["walks"].items()}
     entries = plan(config, usable)
     manifest = {"parameters": params, "excluded_clips": _WORKER["excluded"],
                 "usable_clips": usable,
+                "turns": [t.stats() for t in _WORKER["turns"]],
                 "cross_subject_test": list(CROSS_SUBJECT_TEST), "takes": [],
                 "created_by": "ego_pose generate"}
     old_done = {}
@@ -266,7 +299,7 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
 
         ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
         with ctx.Pool(config.workers, initializer=_init_worker,
-                      initargs=(str(bvh_dir),)) as pool:
+                      initargs=(str(bvh_dir), config.turns_dir)) as pool:
             for result in pool.imap_unordered(make_take, jobs):
                 finish(result)
     bar.close()

@@ -1,23 +1,37 @@
-"""Takes: about 6 s of one action (walk, sit, push, avoid) on real walks, with the objects.
+"""Takes: about 6 s (sit: 7-10 s) of one action (walk, sit, push, avoid) on real walks, with
+the objects.
 
 Every take starts from a real walk of one subject (clips chained, see walks.py) at a start
-position and facing drawn uniformly in a START_RADIUS_M circle, as in the seed. Heading
-changes are added as a smooth yaw rate (random segments, plus a pull away from the walls).
-Then, per action:
+position drawn uniformly in a START_RADIUS_M circle, as in the seed, and a facing drawn
+uniformly among those that keep the whole path in the room (FACING_DRAWS tries; if none
+does, a pull away from the walls steers it). Turns are real where the data has them: the
+walk is spliced into a real turning walk (turns.py: CMU subjects 16 and 47, 40 and 90 deg
+turns and turn-arounds, each also mirrored) and out of it again, so the heading change and
+the legs that make it are captured together. On top of that a gentle synthesised yaw rate
+may bend the path (random 1-2 s segments, and the wall pull); it is turned about the planted
+foot, never in double support, and capped at turns.SYNTH_MAX_YAW_RATE_DEG_S, the pace of the
+gentlest real turn (walks.integrate, ``pivot``). Per action:
 
-- walk: the steered walk, TAKE_FRAMES long.
-- avoid: a walk with stronger turns; obstacles are then placed where the walk would have
-  gone had it not turned, and elsewhere near the path, never closer than AVOID_CLEARANCE_M to
-  the pelvis path, so the path misses them.
-- sit: the walk slows down; then (synthesised) the person turns round in place towards a chair
-  that is placed behind them, sits down, stays, and stands up again.
+- walk: the walk, with one real turn in WALK_REAL_TURN_P of the takes, TAKE_FRAMES long.
+- avoid: a walk with one or two real turns; obstacles are then placed where the walk would
+  have gone had it not turned, and elsewhere near the path, never closer than
+  AVOID_CLEARANCE_M to the pelvis path, so the path misses them.
+- sit: the walk enters a real turn-around (47_01, either way round) and follows it for its
+  first 80-110 deg; then (synthesised) the person turns the rest of the way round on the
+  spot in two or three steps (each pivoting on one planted foot while the other steps, at
+  most STEP_TURN_MAX_DEG per step, the real turn-arounds' pace) into a relaxed stance facing
+  back along the approach, with a chair behind them; sits down, stays, and stands up again.
+  (A walking turn-around cannot simply run to its end: the space behind a walker who has
+  turned round is the path they came along, where the chair would stand.) Without
+  turn-arounds, the walk slows down and the stepping turn makes the whole half turn.
 - push: the walk slows down to a push gait (time scale PUSH_TIME_SCALE); the arms
   (synthesised) reach a box in front of the person and stay on it while the person walks on
   and the box moves with the hands.
 
-Synthesised frames are marked per frame in ``Take.synthetic``. A take whose body and objects
-interpenetrate by more than MAX_PENETRATION_M in any frame is rejected (the caller draws
-again).
+Synthesised frames are marked per frame in ``Take.synthetic``, frames whose heading was
+changed by a synthesised yaw rate in ``Take.steered``; the rest is captured motion (re-timed
+where a walk slows down). A take whose body and objects interpenetrate by more than
+MAX_PENETRATION_M in any frame is rejected (the caller draws again).
 """
 
 from __future__ import annotations
@@ -26,9 +40,12 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
 
 from ego_pose_ros.dataset import poses
-from ego_pose_ros.dataset.walks import WalkFeatures, chain, integrate
+from ego_pose_ros.dataset.turns import SYNTH_MAX_YAW_RATE_DEG_S, TurnClip, smoothed_heading
+from ego_pose_ros.dataset.walks import BLEND_FRAMES, WalkFeatures, chain, integrate, splice
+from ego_pose_ros.humanoid import spec
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.scene.assemble import ROOM_HALF_M, build_scene, deepest_penetration
 from ego_pose_ros.scene.objects import SceneObject, make_box, make_chair, make_obstacle
@@ -38,14 +55,27 @@ FPS = 30.0
 TAKE_FRAMES = 180
 START_RADIUS_M = 3.0
 WALL_MARGIN_M = 1.5  # steer away from a wall closer than this
+FACING_DRAWS = 12  # facings tried for a path that stays in the room, before steering
 MAX_PENETRATION_M = 0.01
 AVOID_CLEARANCE_M = 0.6  # pelvis path to obstacle edge
 AVOID_OBSTACLES = (4, 7)
+AVOID_REAL_TURNS = (1, 2)
+WALK_REAL_TURN_P = 0.75
+SYNTH_MAX_RATE = float(np.radians(SYNTH_MAX_YAW_RATE_DEG_S))  # rad/s
+WALK_YAW_RATE = 0.3  # rad/s: the synthesised yaw schedules' bound before the cap
+STRAIGHT_P = 0.5  # a schedule's segment adds no yaw this often: the walk goes as captured
 PUSH_TIME_SCALE = 0.45
 PUSH_GAP_M = (0.52, 0.58)  # pelvis to the box's face when the hands arrive
 PUSH_LEAN_RAD = (0.40, 0.55)  # forward lean of the spine while pushing
 SIT_BACK_CLEARANCE_M = 0.19  # backrest's inner face to the seated pelvis origin
-SIT_TURN_FRAMES, SIT_DOWN_FRAMES, SIT_STAY_FRAMES, SIT_UP_FRAMES = 36, 36, 36, 36
+SIT_DOWN_FRAMES, SIT_STAY_FRAMES, SIT_UP_FRAMES = 36, 36, 36
+SIT_REAL_TURN_DEG = (80.0, 110.0)  # how far the real turn-around turns before the stepping turn
+STEP_TURN_MAX_DEG = 40.0  # a stepping turn's turn per step (real turn-arounds: 33-39)
+STEP_FRAMES = 18  # one step of it (real turn-arounds: 0.61-0.65 s per step)
+STEP_LIFT_M = 0.05  # the stepping foot's lift
+STEP_TURN_BACK_M = 0.2  # the stepping turn steps back this far, towards the chair
+TURN_ENTRY_FRAMES = (10, 45)  # a walk joins a turning trial this long before its turn
+TURN_EXIT_FRAMES = (5, 35)  # ... and leaves it this long after
 
 
 class TakeRejected(ValueError):
@@ -56,51 +86,76 @@ class TakeRejected(ValueError):
 class Take:
     action: str
     qpos: np.ndarray  # (T, nq) humanoid
-    synthetic: np.ndarray  # (T,) bool
+    synthetic: np.ndarray  # (T,) bool: the pose is synthesised (IK, blends, key poses)
     objects: list[SceneObject]
     object_poses: dict[str, np.ndarray]  # name -> (T, 7) position and quaternion (w x y z)
     source_clips: list[str]
     subject: str
     fps: float = FPS
     info: dict = field(default_factory=dict)
+    added_yaw: np.ndarray | None = None
+    """(T,) the synthesised heading change from each frame to the next (rad; the pose is
+    captured motion, its path is not); None: none."""
 
     @property
     def num_frames(self) -> int:
         return int(self.qpos.shape[0])
 
+    @property
+    def steered(self) -> np.ndarray:
+        """(T,) bool: a synthesised yaw rate turned the heading from this frame to the next."""
+        if self.added_yaw is None:
+            return np.zeros(self.num_frames, bool)
+        return self.added_yaw != 0.0
+
     def synthetic_ranges(self) -> list[list[int]]:
         """[first, last] frame ranges (inclusive) that are synthesised."""
-        out, start = [], None
-        for t, s in enumerate(self.synthetic):
-            if s and start is None:
-                start = t
-            if not s and start is not None:
-                out.append([start, t - 1])
-                start = None
-        if start is not None:
-            out.append([start, len(self.synthetic) - 1])
-        return out
+        return _ranges(self.synthetic)
+
+    def steered_ranges(self) -> list[list[int]]:
+        """[first, last] frame ranges (inclusive) whose heading a synthesised yaw changed."""
+        return _ranges(self.steered)
+
+
+def _ranges(flags: np.ndarray) -> list[list[int]]:
+    out, start = [], None
+    for t, s in enumerate(flags):
+        if s and start is None:
+            start = t
+        if not s and start is not None:
+            out.append([start, t - 1])
+            start = None
+    if start is not None:
+        out.append([start, len(flags) - 1])
+    return out
 
 
 def _yaw_schedule(rng, T: int, max_rate: float) -> np.ndarray:
-    """A smooth random yaw rate (rad/s): segments of 1-2 s blended with smoothsteps."""
+    """A smooth random yaw rate (rad/s): segments of 1-2 s blended with smoothsteps, each
+    straight (no added yaw) with probability STRAIGHT_P, else turning at a rate drawn
+    uniformly within ``max_rate``."""
     rate = np.zeros(T)
     t, current = 0, 0.0
     while t < T:
         length = int(rng.integers(30, 61))
         target = float(rng.uniform(-max_rate, max_rate))
+        if rng.uniform() < STRAIGHT_P:
+            target = 0.0
         ramp = poses.smoothstep(np.arange(length) / 15.0)
         rate[t:t + length] = (current + (target - current) * ramp)[:T - t]
         current, t = target, t + length
     return rate
 
 
-def _steer(schedule: np.ndarray):
-    """Yaw-rate controller: the schedule, plus a turn towards the centre near a wall."""
+def _steer(schedule: np.ndarray, steerable: np.ndarray | None = None):
+    """Yaw-rate controller: the schedule, plus a turn towards the centre near a wall (in the
+    frames ``steerable`` allows, default all)."""
     def rate(t, xy, yaw):
-        extra = schedule[min(t, len(schedule) - 1)]
+        t = min(t, len(schedule) - 1)
+        extra = schedule[t]
         ahead = xy + 1.0 * np.array([np.cos(yaw), np.sin(yaw)])
-        if np.abs(ahead).max() > ROOM_HALF_M - WALL_MARGIN_M:
+        free = steerable is None or steerable[t]
+        if free and np.abs(ahead).max() > ROOM_HALF_M - WALL_MARGIN_M:
             to_centre = np.arctan2(-xy[1], -xy[0])
             err = np.angle(np.exp(1j * (to_centre - yaw)))
             extra += float(np.clip(2.0 * err, -1.2, 1.2))
@@ -119,14 +174,18 @@ def _in_room(xy: np.ndarray, margin: float = 0.5) -> bool:
 
 
 class TakeBuilder:
-    """Builds takes for one subject's clips on one humanoid model."""
+    """Builds takes for one subject's clips on one humanoid model; ``turns`` are the real
+    turns (turns.load_turns) spliced into its walks, shared by every subject."""
 
     def __init__(self, model: mujoco.MjModel, layout: JointLayout, walks: list[WalkFeatures],
-                 subject: str):
+                 subject: str, turns: list[TurnClip] | tuple = ()):
         if not walks:
             raise ValueError(f"subject {subject}: no usable walks")
         self.model, self.layout, self.walks, self.subject = model, layout, walks, subject
         self.data = mujoco.MjData(model)
+        self.side_turns = [t for t in turns if not t.is_turn_around]
+        self.turn_arounds = [t for t in turns if t.is_turn_around]
+        self.turn_names = {t.name for t in turns}
 
     def build(self, action: str, rng: np.random.Generator) -> Take:
         if action not in ACTIONS:
@@ -136,33 +195,97 @@ class TakeBuilder:
         return take
 
     # -- the walk all actions start from ------------------------------------------------
-    def _walk_frames(self, rng, T: int, time_scale: np.ndarray | None = None,
-                     max_rate: float = 0.5):
-        time_scale = np.ones(T) if time_scale is None else time_scale
-        features = chain(self.walks, int(time_scale.sum()) + 20, rng)
+    def _with_turns(self, rng, turns: list[TurnClip], min_frames: int, lead: int,
+                    leave: bool = True) -> tuple[WalkFeatures, list[dict]]:
+        """The subject's walk for about ``lead`` frames, spliced into each of ``turns`` in
+        turn (a step or more before the turn starts) and, with ``leave``, out into the
+        subject's walk again after the last (soon after it ends), at least ``min_frames``
+        long. Returns the features and where each real turn lies in them."""
+        out = chain(self.walks, lead + 60, rng)
+        where = []
+        for turn in turns:
+            entry = (turn.start - TURN_ENTRY_FRAMES[1],
+                     max(1, turn.start - TURN_ENTRY_FRAMES[0]))
+            out, i, j = splice(out, (lead, lead + 30), turn.features, entry)
+            first, last = i + turn.start - j, i + turn.end - j
+            where.append({"clip": turn.name, "frames": [first, last],
+                          "heading_change_deg": round(float(np.degrees(turn.heading_change)),
+                                                      1)})
+            lead = min(last + TURN_EXIT_FRAMES[0], out.num_frames - BLEND_FRAMES - 3)
+        if leave:  # (the join is in the first half of ``follow``: it is twice as long)
+            follow = chain(self.walks, 2 * max(min_frames - lead, 0) + 60, rng)
+            out, _, _ = splice(out, (lead, lead + TURN_EXIT_FRAMES[1] - TURN_EXIT_FRAMES[0]),
+                               follow, (0, max(1, follow.num_frames // 2)))
+        return out, where
+
+    def _place(self, rng, features: WalkFeatures, time_scale: np.ndarray,
+               schedule: np.ndarray, own_turn: np.ndarray | None = None,
+               steerable: np.ndarray | None = None):
+        """Integrate ``features`` from a start drawn in the start circle, facing the first
+        of FACING_DRAWS uniformly drawn headings that keeps the path in the room; if none
+        does, the wall pull steers the first (in the frames ``steerable`` allows). Turns are
+        pivoting and capped."""
         xy, yaw = _start(rng)
-        traj = integrate(features, xy, yaw, time_scale, _steer(_yaw_schedule(rng, T, max_rate)))
+        kw = dict(own_turn=own_turn, pivot=True, max_rate=SYNTH_MAX_RATE)
+        shape = integrate(features, [0.0, 0.0], 0.0, time_scale, schedule, **kw).position[:, :2]
+        for attempt in range(FACING_DRAWS):
+            facing = yaw if attempt == 0 else float(rng.uniform(-np.pi, np.pi))
+            c, s = np.cos(facing), np.sin(facing)
+            if _in_room(xy + shape @ np.array([[c, s], [-s, c]])):
+                return integrate(features, xy, facing, time_scale, schedule, **kw)
+        traj = integrate(features, xy, yaw, time_scale, _steer(schedule, steerable), **kw)
         if not _in_room(traj.position[:, :2]):
             raise TakeRejected("the walk leaves the room")
-        return traj, features
+        return traj
 
-    def _take(self, action, qpos, synthetic, objects, features, poses_=None) -> Take:
+    def _walk_frames(self, rng, T: int, max_rate: float = WALK_YAW_RATE, real_turns: int = 0):
+        """A walk of T frames with ``real_turns`` real turns (if there are any) and a
+        synthesised yaw schedule up to ``max_rate`` elsewhere (rad/s, before the cap)."""
+        time_scale = np.ones(T)
+        need = T + 20
+        where = []
+        if real_turns and self.side_turns:
+            picks = [self.side_turns[int(rng.integers(len(self.side_turns)))]
+                     for _ in range(real_turns)]
+            features, where = self._with_turns(rng, picks, need, int(rng.integers(15, 70)))
+        else:
+            features = chain(self.walks, need, rng)
+        schedule = _yaw_schedule(rng, T, max_rate)
+        steerable = np.ones(T, bool)
+        for turn in where:  # a real turn is left as it was captured
+            first, last = turn["frames"]
+            steerable[max(0, first - TURN_ENTRY_FRAMES[0]):last + TURN_EXIT_FRAMES[0] + 1] = False
+        schedule[~steerable] = 0.0
+        traj = self._place(rng, features, time_scale, schedule, steerable=steerable)
+        return traj, features, where
+
+    def _take(self, action, qpos, synthetic, objects, features, poses_=None,
+              traj=None) -> Take:
         T = len(qpos)
         object_poses = {}
         for obj in objects:
             static = np.r_[obj.position, obj.quat_wxyz()]
             object_poses[obj.name] = np.tile(static, (T, 1))
         object_poses.update(poses_ or {})
-        return Take(action, qpos, synthetic, objects, object_poses, features.source,
-                    self.subject)
+        added = np.zeros(T)
+        if traj is not None:
+            n = min(T, len(traj.added_yaw))
+            added[:n] = traj.added_yaw[:n]
+        walks = [c for c in features.source if c not in self.turn_names]  # the walker's
+        return Take(action, qpos, synthetic, objects, object_poses, walks, self.subject,
+                    added_yaw=added)
 
     def _walk(self, rng) -> Take:
-        traj, features = self._walk_frames(rng, TAKE_FRAMES)
-        return self._take("walk", traj.qpos(self.layout), np.zeros(TAKE_FRAMES, bool), [],
-                          features)
+        turns = int(rng.uniform() < WALK_REAL_TURN_P)
+        traj, features, where = self._walk_frames(rng, TAKE_FRAMES, real_turns=turns)
+        take = self._take("walk", traj.qpos(self.layout), np.zeros(TAKE_FRAMES, bool), [],
+                          features, traj=traj)
+        take.info["real_turns"] = _within(where, TAKE_FRAMES)
+        return take
 
     def _avoid(self, rng) -> Take:
-        traj, features = self._walk_frames(rng, TAKE_FRAMES, max_rate=0.8)
+        turns = int(rng.integers(AVOID_REAL_TURNS[0], AVOID_REAL_TURNS[1] + 1))
+        traj, features, where = self._walk_frames(rng, TAKE_FRAMES, real_turns=turns)
         path = traj.position[:, :2]
         objects = []
         want = int(rng.integers(AVOID_OBSTACLES[0], AVOID_OBSTACLES[1] + 1))
@@ -188,41 +311,64 @@ class TakeBuilder:
             objects.append(obstacle)
         if len(objects) < AVOID_OBSTACLES[0]:
             raise TakeRejected("could not place enough obstacles beside the path")
-        return self._take("avoid", traj.qpos(self.layout), np.zeros(TAKE_FRAMES, bool),
-                          objects, features)
+        take = self._take("avoid", traj.qpos(self.layout), np.zeros(TAKE_FRAMES, bool),
+                          objects, features, traj=traj)
+        take.info["real_turns"] = _within(where, TAKE_FRAMES)
+        return take
+
+    def _approach(self, rng):
+        """The walk up to where the sit take turns round on the spot: into a real
+        turn-around (47_01, either way round) and on until it has turned by a random
+        SIT_REAL_TURN_DEG, or, without turn-arounds, the subject's walk slowing down. Returns
+        the trajectory, the features, where the real turn lies and the turn's direction."""
+        if not self.turn_arounds:
+            n = int(rng.integers(40, 60))
+            slow = 15
+            scale = np.ones(n)
+            scale[-slow:] = 1.0 - 0.5 * poses.smoothstep(np.arange(slow) / (slow - 1))
+            features = chain(self.walks, int(scale.sum()) + 20, rng)
+            traj = self._place(rng, features, scale, np.zeros(n))
+            return traj, features, [], float(rng.choice([-1.0, 1.0]))
+        turn = self.turn_arounds[int(rng.integers(len(self.turn_arounds)))]
+        features, where = self._with_turns(rng, [turn], 0, int(rng.integers(10, 25)),
+                                           leave=False)
+        first = where[0]["frames"][0]
+        direction = float(np.sign(turn.heading_change))
+        turned = direction * (smoothed_heading(features) - smoothed_heading(features)[first])
+        cut = np.radians(rng.uniform(*SIT_REAL_TURN_DEG))
+        if not (turned >= cut).any():
+            raise TakeRejected(f"{turn.name} turns by less than {np.degrees(cut):.0f} deg")
+        n = int(np.argmax(turned >= cut)) + 1
+        traj = self._place(rng, features, np.ones(n), np.zeros(n))
+        where[0]["frames"][1] = n - 1
+        where[0]["turned_deg"] = round(float(np.degrees(turned[n - 1])), 1)
+        return traj, features, where, direction
 
     def _sit(self, rng) -> Take:
         layout, model, data = self.layout, self.model, self.data
-        walk_n = int(rng.integers(40, 60))
-        slow = 15
-        scale = np.ones(walk_n)
-        scale[-slow:] = 1.0 - 0.5 * poses.smoothstep(np.arange(slow) / (slow - 1))
-        traj, features = self._walk_frames(rng, walk_n, scale, max_rate=0.3)
+        traj, features, where, direction = self._approach(rng)
         q_walk = traj.qpos(layout)
-        f = np.array([np.cos(traj.yaw[-1]), np.sin(traj.yaw[-1])])
+        walk_n = len(q_walk)
+        # Turn round on the spot to face back along the approach, stepping (synthesised).
+        before = where[0]["frames"][0] if where else len(traj.yaw)
+        approach = traj.yaw[max(0, before - int(FPS)):max(1, before)].mean()  # over a stride
+        yaw_sit = float(approach + direction * np.pi)
+        stand_angles = poses.stand_pose(layout, features.angles)
+        stepping, q_stand = _step_turn(model, data, layout, q_walk[-1], float(traj.yaw[-1]),
+                                       yaw_sit, stand_angles)
+        g = np.array([np.cos(yaw_sit), np.sin(yaw_sit)])  # facing, away from the chair
+        stand_xy = layout.root_pos(q_stand)[:2]
         chair = make_chair(rng)
         d = chair.meta["seat_depth"]
-        stand_xy = traj.position[-1, :2] + 0.3 * f  # the turning step moves the pelvis on
-        chair_xy = stand_xy + (d / 2 + 0.12) * f
+        chair_xy = stand_xy - (d / 2 + 0.12) * g
         chair.position = np.array([*chair_xy, 0.0])
-        chair.yaw = float(traj.yaw[-1] + np.pi)
-        sit_xy = chair_xy + (-d / 2 + SIT_BACK_CLEARANCE_M) * (-f)
+        chair.yaw = yaw_sit
+        sit_xy = chair_xy + (-d / 2 + SIT_BACK_CLEARANCE_M) * g
         if not _in_room(chair_xy[None], 0.8):
             raise TakeRejected("the chair would stand outside the room")
-        stand_angles = poses.stand_pose(layout, features.angles)
-        turn_dir = float(rng.choice([-1.0, 1.0]))
-        yaw_sit = traj.yaw[-1] + turn_dir * np.pi
-        half = 0.5 * yaw_sit
-        q_stand = poses.put_on_floor(model, data, layout, layout.compose_qpos(
-            np.array([*stand_xy, 1.0]), np.array([np.cos(half), 0, 0, np.sin(half)]),
-            stand_angles))
         q_seated = poses.sit_pose(model, data, layout, stand_angles, chair.meta["seat_height"],
                                   sit_xy, yaw_sit)
-        frames = [q_walk]
-        # turn round: yaw, position and joints blend from the last walk frame to the stance
-        s = poses.smoothstep((np.arange(SIT_TURN_FRAMES) + 1) / SIT_TURN_FRAMES)
-        frames.append(_blend_qpos(layout, q_walk[-1], q_stand, s, yaw_from=traj.yaw[-1],
-                                  yaw_to=yaw_sit))
+        frames = [q_walk, stepping]
         s = poses.smoothstep((np.arange(SIT_DOWN_FRAMES) + 1) / SIT_DOWN_FRAMES)
         down = _blend_qpos(layout, q_stand, q_seated, s)
         lean = np.sin(np.pi * s) * 0.35  # lean forward on the way down
@@ -234,10 +380,11 @@ class TakeBuilder:
         frames.append(up)
         qpos = np.vstack(frames)
         synthetic = np.r_[np.zeros(walk_n, bool), np.ones(len(qpos) - walk_n, bool)]
-        take = self._take("sit", qpos, synthetic, [chair], features)
-        take.info["sit_frames"] = [walk_n + SIT_TURN_FRAMES + SIT_DOWN_FRAMES,
-                                   walk_n + SIT_TURN_FRAMES + SIT_DOWN_FRAMES + SIT_STAY_FRAMES
-                                   - 1]
+        take = self._take("sit", qpos, synthetic, [chair], features, traj=traj)
+        first = walk_n + len(stepping) + SIT_DOWN_FRAMES
+        take.info["sit_frames"] = [first, first + SIT_STAY_FRAMES - 1]
+        take.info["real_turns"] = where
+        take.info["stepping_turn_deg"] = round(float(np.degrees(yaw_sit - traj.yaw[-1])), 1)
         return take
 
     def _push(self, rng) -> Take:
@@ -249,14 +396,11 @@ class TakeBuilder:
                           np.arange(reach_n) / (reach_n - 1)),
                       np.full(push_n, PUSH_TIME_SCALE)]
         T = len(scale)
-        schedule = np.r_[_yaw_schedule(rng, walk_n, 0.3), np.zeros(T - walk_n)]
+        schedule = np.r_[_yaw_schedule(rng, walk_n, WALK_YAW_RATE), np.zeros(T - walk_n)]
         features = chain(self.walks, int(scale.sum()) + 20, rng)
-        xy, yaw = _start(rng)
         hold = np.r_[np.ones(walk_n), 1.0 - poses.smoothstep(np.arange(reach_n) / (reach_n - 1)),
                      np.zeros(push_n)]
-        traj = integrate(features, xy, yaw, scale, _steer(schedule), own_turn=hold)
-        if not _in_room(traj.position[:, :2]):
-            raise TakeRejected("the push leaves the room")
+        traj = self._place(rng, features, scale, schedule, own_turn=hold)
         q = traj.qpos(layout)
         contact = walk_n + reach_n - 1
         # the push goes where the pelvis goes (a walk's pelvis heading can differ from its
@@ -293,7 +437,7 @@ class TakeBuilder:
             solved = reached[arms]
             q[t, arms] = (1 - w) * q[t, arms] + w * solved
             synthetic[t] = True
-        take = self._take("push", q, synthetic, [box], features, {"box": box_pose})
+        take = self._take("push", q, synthetic, [box], features, {"box": box_pose}, traj=traj)
         take.info["contact_frame"] = contact
         take.info["push_direction"] = [round(float(f[0]), 4), round(float(f[1]), 4)]
         return take
@@ -315,6 +459,100 @@ class TakeBuilder:
                 raise TakeRejected(f"frame {t}: {pair} interpenetrate by {depth * 100:.1f} cm")
 
 
+def _within(turns: list[dict], T: int) -> list[dict]:
+    """The real turns that start before frame T, their frames clipped to the take."""
+    return [dict(t, frames=[t["frames"][0], min(t["frames"][1], T - 1)]) for t in turns
+            if t["frames"][0] < T]
+
+
+def _ankles(model, data, layout: JointLayout, qpos: np.ndarray) -> dict[str, np.ndarray]:
+    """World position of each ankle (the foot body's origin), by side "l" / "r"."""
+    data.qpos[:layout.nq] = qpos
+    mujoco.mj_kinematics(model, data)
+    return {side: data.xpos[model.body(f"{side}_foot").id].copy() for side in "lr"}
+
+
+def _sole_heights(model, data, layout: JointLayout, qpos: np.ndarray) -> dict[str, float]:
+    """Height of each foot's lowest sole point (m), by side "l" / "r"."""
+    data.qpos[:layout.nq] = qpos
+    mujoco.mj_kinematics(model, data)
+    return {side[0]: float(min(data.site_xpos[model.site(n).id, 2] for n in sites))
+            for side, sites in spec.FOOT_SITES.items()}
+
+
+def _step_turn(model, data, layout: JointLayout, q0: np.ndarray, yaw0: float, yaw1: float,
+               stand_angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A turn on the spot from q0 (heading yaw0, rad) into a relaxed stance facing yaw1.
+
+    Two or more steps of at most STEP_TURN_MAX_DEG each (the pace of the real turn-arounds),
+    STEP_FRAMES frames each. A step pivots the body about one planted ankle (the lower foot
+    first, then the feet alternate) while the other foot is lifted by up to STEP_LIFT_M and
+    set down where the stance puts it relative to the turned body; the steps but the last
+    also carry the body STEP_TURN_BACK_M in all backwards (against the final facing:
+    towards where the chair will stand, away from the path that led here, which a walking
+    turn leaves behind the walker). Joints blend into ``stand_angles``, the root's tilt into
+    upright; inverse kinematics of the legs places the ankles. Returns the frames (the last
+    is the stance) and the stance's qpos.
+    """
+    turn = yaw1 - yaw0
+    n = max(2, int(np.ceil(abs(np.degrees(turn)) / STEP_TURN_MAX_DEG)))
+    soles = _sole_heights(model, data, layout, q0)
+    pivot = min("lr", key=lambda side: soles[side])
+    stand = poses.put_on_floor(model, data, layout, layout.compose_qpos(
+        np.r_[layout.root_pos(q0)[:2], 1.0], _yaw_quat(0.0), stand_angles))
+    # The stance's ankles relative to its root, in its heading frame (yaw 0 above).
+    rel = {side: a - layout.root_pos(stand) for side, a in
+           _ankles(model, data, layout, stand).items()}
+    ankles = _ankles(model, data, layout, q0)
+    xy, yaw = layout.root_pos(q0)[:2].copy(), yaw0
+    z0, z1 = layout.root_pos(q0)[2], layout.root_pos(stand)[2]
+    angles0 = layout.joint_angles(q0)
+    tilt0 = (Rotation.from_euler("z", -yaw0)
+             * Rotation.from_quat(layout.root_quat(q0)[[1, 2, 3, 0]]))
+    tilt1 = Rotation.from_quat(layout.root_quat(stand)[[1, 2, 3, 0]])
+    legs = [f"{side}_{b}_{a}" for side in "lr" for b in ("thigh", "shin") for a in "xyz"]
+    frames = []
+    for k in range(n):
+        other = "r" if pivot == "l" else "l"
+        d = turn / n
+        c, s_ = np.cos(d), np.sin(d)
+        v = xy - ankles[pivot][:2]
+        advance = (-STEP_TURN_BACK_M / (n - 1) if k < n - 1 else 0.0) * np.array(
+            [np.cos(yaw1), np.sin(yaw1)])
+        xy_end = (ankles[pivot][:2] + np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
+                  + advance)
+        yaw_end = yaw + d
+        c, s_ = np.cos(yaw_end), np.sin(yaw_end)
+        r = rel[other]
+        land = np.array([xy_end[0] + c * r[0] - s_ * r[1], xy_end[1] + s_ * r[0] + c * r[1],
+                         z1 + r[2]])
+        for u in (np.arange(STEP_FRAMES) + 1) / STEP_FRAMES:
+            w = float(poses.smoothstep(np.array([u]))[0])
+            total = (k + w) / n
+            c, s_ = np.cos(w * d), np.sin(w * d)
+            root_xy = (ankles[pivot][:2] + np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
+                       + w * advance)
+            tilt = Slerp([0.0, 1.0], Rotation.concatenate([tilt0, tilt1]))(total)
+            quat = (Rotation.from_euler("z", yaw + w * d) * tilt).as_quat()[[3, 0, 1, 2]]
+            q = layout.compose_qpos(np.r_[root_xy, (1 - total) * z0 + total * z1], quat,
+                                    (1 - total) * angles0 + total * stand_angles)
+            step = (1 - w) * ankles[other] + w * land
+            step[2] += STEP_LIFT_M * np.sin(np.pi * w)
+            frames.append(poses.solve_ik(model, data, layout, q, {
+                f"{pivot}_foot": ankles[pivot], f"{other}_foot": step}, legs))
+        xy, yaw = xy_end, yaw_end
+        ankles[other] = land
+        pivot = other
+    out = np.array(frames)
+    quat = out[:, layout.root_qpos + 3:layout.root_qpos + 7]
+    quat[np.sum(quat * layout.root_quat(q0), axis=1) < 0] *= -1
+    return out, out[-1].copy()
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([np.cos(0.5 * yaw), 0.0, 0.0, np.sin(0.5 * yaw)])
+
+
 def _arm_qpos(layout: JointLayout) -> np.ndarray:
     names = [f"{s}_{b}_{a}" for s in "lr" for b in ("upper_arm", "forearm") for a in "xyz"]
     return layout.joint_qpos[[poses.joint_index(layout, n) for n in names]]
@@ -325,8 +563,6 @@ def _blend_qpos(layout: JointLayout, q0: np.ndarray, q1: np.ndarray, s: np.ndarr
     """Frames from q0 to q1 at the blend weights s: joints and root position linearly, the
     root orientation by slerp (or, given yaw_from/yaw_to, about z through that yaw range,
     so that a half turn goes the chosen way round)."""
-    from scipy.spatial.transform import Rotation, Slerp
-
     out = q0 + s[:, None] * (q1 - q0)
     r0 = Rotation.from_quat(layout.root_quat(q0)[[1, 2, 3, 0]])
     r1 = Rotation.from_quat(layout.root_quat(q1)[[1, 2, 3, 0]])

@@ -67,6 +67,26 @@ class BvhSkeleton:
     def children(self, index: int) -> list[int]:
         return [i for i, j in enumerate(self.joints) if j.parent == index]
 
+    def rest_positions(self) -> np.ndarray:
+        """(J, 3) joint centres in the rest pose (every rotation zero, root at the origin),
+        in the file's units and axes."""
+        pos = np.zeros((len(self.joints), 3))
+        for i, joint in enumerate(self.joints):
+            pos[i] = joint.offset + (pos[joint.parent] if joint.parent >= 0 else 0.0)
+        return pos
+
+    def rest_point(self, name: str) -> np.ndarray:
+        """A joint's centre in the rest pose, or with ``"joint/end"`` the end of its End
+        Site, in the file's units and axes."""
+        joint, _, end = name.partition("/")
+        i = self.index(joint)
+        point = self.rest_positions()[i]
+        if end:
+            if end != "end" or self.joints[i].end_site is None:
+                raise KeyError(f"joint {joint!r} has no End Site (asked for {name!r})")
+            point = point + self.joints[i].end_site
+        return point
+
 
 @dataclass
 class BvhClip:

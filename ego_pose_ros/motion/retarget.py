@@ -8,6 +8,23 @@ root position; decompose each rotation into the body's three hinge angles (conti
 time); set the root height so that the lowest sole point touches the floor; differentiate
 for qvel. Then measure: the humanoid's forward kinematics against the BVH's own joint
 positions, joint-limit excess, and how flat the floor the feet stand on is.
+
+Two skeletons are known (:class:`SkeletonMap`), told apart by their root joint's name:
+
+- ``DAZ``, the CMU "Daz-friendly" conversion (``ego_pose_ros/data/cmu``), which the humanoid
+  was built from: every body follows its BVH joint's rotation as it is, lengths are
+  centimetres and the bone offsets are checked against the humanoid's.
+- ``MOTIONBUILDER``, the CMU "MotionBuilder-friendly" conversion (``data/cmu_turns``): 31
+  joints with other names, lengths in the ASF unit (1/0.45 inch), each subject's own bones.
+  Its pose of zero rotations is not a standing pose (the legs splay 20 deg outwards, with
+  the feet rolled to match); its T-pose is frame 0, which straightens the legs, lowers the
+  arms by 8 deg and bends the neck. Rotations are taken relative to that frame; a limb
+  body's world rotation is then the source joint's times the rotation that takes the
+  humanoid's rest bone direction onto the source's bone in the T-pose (the humanoid's
+  forearms and hands point 17-22 deg forwards, the subject's straight out), so that the
+  humanoid's bones point where the captured bones point. The source is scaled by the
+  humanoid's leg length over the subject's, and the root is placed so that the humanoid's
+  hip joints sit on the captured ones.
 """
 
 from __future__ import annotations
@@ -33,7 +50,96 @@ PENETRATION_REPORT_M = 0.01
 FLOOR_FIT_MIN_EXTENT_M = 1.0  # fit the floor only over a walk of at least this length
 BACKTRACK_SPEED_M_S = 0.2
 BACKTRACK_MAX_FRACTION = 0.05
+TURNING_WALK_DEG = 45.0  # a walk whose heading turns more than this has no one direction
 ARM_JOINTS = ["rShldr", "lShldr", "rForeArm", "lForeArm"]  # straight out in the T-pose
+ASF_UNIT_M = 0.0254 / 0.45  # the CMU ASF length unit: 1/0.45 inch
+
+
+@dataclass(frozen=True)
+class SkeletonMap:
+    """How one family of BVH skeletons drives the humanoid's bodies.
+
+    joints: humanoid body name -> the source joint whose world rotation the body follows
+        (source joints between two mapped ones are folded into the child body).
+    bones: humanoid body name -> (source point, reference point) at the far end of the bone
+        whose rest direction is matched, a point being a joint name or ``"joint/end"`` for
+        its End Site; the reference point is on the skeleton the humanoid was built from
+        (model.reference_skeleton). The body's world rotation is the source joint's times
+        the smallest rotation taking the humanoid's rest bone direction onto the source's.
+        Bodies not listed take the source joint's world rotation as it is: both rest poses
+        stand upright and face forward, and their trunk, head and collar bones differ by
+        the figures' build, not by posture.
+    units_to_m: metres per source length unit.
+    rest_joints: joints whose rotation channels are all within REST_POSE_MAX_DEG of zero in
+        the added T-pose frame 0 (and never all together in motion).
+    hips: source joints at the (left, right) hip joint centres, or None. Given, the source
+        is scaled by the humanoid's leg length (hip to ankle) over its own, and the root is
+        placed so that the midpoint of the humanoid's hip joints lies on the source's; None,
+        the root follows the source root joint and lengths are only converted to metres
+        (the reference skeleton, whose bones are the humanoid's).
+    reference: the source has the bones of the skeleton the humanoid was built from: they
+        are checked and any difference is reported.
+    tpose_rest: the source's rest pose is its added T-pose frame 0, not the pose of zero
+        rotations: rotations are taken relative to frame 0's and bones as they lie there
+        (the humanoid's rest pose is a T-pose with the feet flat).
+    """
+
+    name: str
+    root: str  # the source's root joint name, which tells the skeleton family apart
+    joints: dict[str, str]
+    units_to_m: float
+    rest_joints: tuple[str, ...]
+    bones: dict[str, tuple[str, str]] = field(default_factory=dict)
+    hips: tuple[str, str] | None = None
+    reference: bool = False
+    tpose_rest: bool = False
+
+    def required_joints(self) -> list[str]:
+        """Every source joint the map reads, in BODIES order, then the bones' far ends."""
+        out = [self.joints[b.name] for b in spec.BODIES]
+        out += [p.partition("/")[0] for p, _ in self.bones.values()]
+        out += list(self.hips or ()) + list(self.rest_joints)
+        return list(dict.fromkeys(out))
+
+
+DAZ = SkeletonMap("cmu_daz", "hip", {b.name: b.bvh for b in spec.BODIES}, spec.BVH_UNITS_TO_M,
+                  tuple(ARM_JOINTS), reference=True)
+
+
+def _motionbuilder_map() -> SkeletonMap:
+    joints = {"pelvis": "Hips", "abdomen": "LowerBack", "chest": "Spine1", "neck": "Neck1",
+              "head": "Head"}
+    bones = {}
+    for s, side in (("l", "Left"), ("r", "Right")):
+        joints.update({
+            f"{s}_collar": f"{side}Shoulder", f"{s}_upper_arm": f"{side}Arm",
+            f"{s}_forearm": f"{side}ForeArm", f"{s}_hand": f"{side}Hand",
+            f"{s}_thigh": f"{side}UpLeg", f"{s}_shin": f"{side}Leg", f"{s}_foot": f"{side}Foot"})
+        bones.update({
+            f"{s}_upper_arm": (f"{side}ForeArm", f"{s}ForeArm"),
+            f"{s}_forearm": (f"{side}Hand", f"{s}Hand"),
+            f"{s}_hand": (f"{side}HandIndex1", f"{s}Mid1"),
+            f"{s}_thigh": (f"{side}Leg", f"{s}Shin"),
+            f"{s}_shin": (f"{side}Foot", f"{s}Foot"),
+            f"{s}_foot": (f"{side}ToeBase", f"{s}Foot/end"),  # ankle to the ball of the foot
+        })
+    # The T-pose frame rotates the legs and the upper arms out of the zero pose (it straightens
+    # the splayed legs): the forearms and hands are what it holds at zero.
+    rest = ("LeftForeArm", "RightForeArm", "LeftHand", "RightHand")
+    return SkeletonMap("cmu_motionbuilder", "Hips", joints, ASF_UNIT_M, rest, bones,
+                       hips=("LeftUpLeg", "RightUpLeg"), tpose_rest=True)
+
+
+MOTIONBUILDER = _motionbuilder_map()
+SKELETONS = (DAZ, MOTIONBUILDER)
+
+
+def skeleton_map(clip: BvhClip) -> SkeletonMap:
+    """The map for a clip's skeleton, chosen by its root joint's name (``hip``: Daz,
+    ``Hips``: MotionBuilder); an unknown root gets the Daz map, whose joint check then says
+    what is missing."""
+    root = clip.skeleton.joints[0].name
+    return next((m for m in SKELETONS if m.root == root), DAZ)
 
 
 @dataclass(frozen=True)
@@ -98,6 +204,9 @@ class RetargetResult:
     beyond_limits_deg: dict[str, float] = field(default_factory=dict)  # joint -> worst excess
     source_fps: float = 0.0
     source_frames_kept: tuple[int, int] = (0, 0)
+    skeleton: str = DAZ.name  # the SkeletonMap used
+    scale: float = 1.0  # humanoid length per source length (the root path is scaled by it)
+    rest_correction_deg: dict[str, float] = field(default_factory=dict)  # body -> angle
 
     def report(self) -> dict:
         """What ``ego_pose inspect-motion --json`` prints."""
@@ -113,16 +222,108 @@ class RetargetResult:
                                       self.fk_error_per_joint_cm.items()},
             "ground_offset_m": round(self.ground_offset_m, 4),
             "beyond_limits_deg": {k: round(v, 2) for k, v in self.beyond_limits_deg.items()},
+            "skeleton": self.skeleton, "scale": round(self.scale, 4),
+            "rest_correction_deg": {k: round(v, 2) for k, v in
+                                    self.rest_correction_deg.items()},
         }
 
 
-def _bvh_globals(clip: BvhClip) -> tuple[np.ndarray, np.ndarray]:
+def _bvh_globals(clip: BvhClip, units_to_m: float = spec.BVH_UNITS_TO_M
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (T, J, 3, 3) and positions (T, J, 3, metres) of every BVH joint, in
+    the world's axes (z up)."""
     rot, pos = clip.global_transforms()
     C = spec.BVH_TO_WORLD
     # Body frames align with the world in the rest pose, as BVH frames do: conjugate.
     rot_world = C @ rot @ C.T
-    pos_world = np.einsum("ij,tkj->tki", C, pos) * spec.BVH_UNITS_TO_M
+    pos_world = np.einsum("ij,tkj->tki", C, pos) * units_to_m
     return rot_world, pos_world
+
+
+def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3x3) that turns direction a onto direction b."""
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    angle = np.arctan2(np.linalg.norm(axis), float(a @ b))
+    if np.linalg.norm(axis) < 1e-12:
+        return np.eye(3)  # (never antiparallel here: the bones point the same general way)
+    return Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_matrix()
+
+
+@dataclass
+class SourceBodies:
+    """The source clip seen as the humanoid's bodies, at the source's frame rate, world axes.
+
+    rot: (T, B, 3, 3) world rotation each body takes (spec.BODIES order).
+    root_pos: (T, 3) the humanoid root's position (m).
+    joint_pos: (T, B, 3) where the source puts each body's origin (its joint's centre; the
+        root's position for the pelvis when the root is placed from the hips), scaled as the
+        root is: what the humanoid's forward kinematics is measured against.
+    rest_correction_deg: body -> angle of its rest-pose correction.
+    scale: humanoid length per source length (1 for the reference skeleton).
+    """
+
+    rot: np.ndarray
+    root_pos: np.ndarray
+    joint_pos: np.ndarray
+    rest_correction_deg: dict[str, float]
+    scale: float
+
+
+def _humanoid_rest(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Body origins (world, m) of the humanoid in its rest pose, root at the origin."""
+    layout = JointLayout.from_model(model)
+    q = layout.compose_qpos(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
+                            np.zeros(layout.num_joints))
+    pos = forward_kinematics(model, q).body_pos[0]
+    return {b.name: pos[i] for b, i in zip(spec.BODIES, layout.body_ids)}
+
+
+def source_bodies(clip: BvhClip, skeleton: SkeletonMap, model: mujoco.MjModel) -> SourceBodies:
+    """Every humanoid body's world rotation and the root position, frame by frame, from the
+    clip's joints through ``skeleton`` (see :class:`SkeletonMap`)."""
+    rot, pos = _bvh_globals(clip, skeleton.units_to_m)
+    index = {j.name: i for i, j in enumerate(clip.skeleton.joints)}
+    if skeleton.tpose_rest:
+        # Rotations from the T-pose, and bones as they lie in it (world axes, metres).
+        rot = rot @ np.swapaxes(rot[:1], 2, 3)
+        src_bone = lambda joint, end: pos[0, index[end]] - pos[0, index[joint]]  # noqa: E731
+    else:
+        C = spec.BVH_TO_WORLD * skeleton.units_to_m
+        src_bone = lambda joint, end: C @ (clip.skeleton.rest_point(end)  # noqa: E731
+                                           - clip.skeleton.rest_point(joint))
+    reference = reference_skeleton()
+    body_rot = np.empty((clip.num_frames, len(spec.BODIES), 3, 3))
+    corrections = {}
+    for i, body in enumerate(spec.BODIES):
+        joint = skeleton.joints[body.name]
+        body_rot[:, i] = rot[:, index[joint]]
+        if body.name in skeleton.bones:
+            src_end, ref_end = skeleton.bones[body.name]
+            ref_bone = spec.BVH_TO_WORLD @ (reference.rest_point(ref_end)
+                                            - reference.rest_point(body.bvh))
+            fix = _shortest_arc(ref_bone, src_bone(joint, src_end))
+            body_rot[:, i] = body_rot[:, i] @ fix
+            corrections[body.name] = float(np.degrees(Rotation.from_matrix(fix).magnitude()))
+    joint_pos = pos[:, [index[skeleton.joints[b.name]] for b in spec.BODIES]]
+    if skeleton.hips is None:
+        return SourceBodies(body_rot, pos[:, index[skeleton.joints["pelvis"]]], joint_pos,
+                            corrections, 1.0)
+    rest = _humanoid_rest(model)
+    legs = []
+    for s, hip in zip("lr", skeleton.hips):
+        knee, ankle = skeleton.joints[f"{s}_shin"], skeleton.joints[f"{s}_foot"]
+        source = (np.linalg.norm(src_bone(hip, knee)) + np.linalg.norm(src_bone(knee, ankle)))
+        humanoid = (np.linalg.norm(rest[f"{s}_shin"] - rest[f"{s}_thigh"])
+                    + np.linalg.norm(rest[f"{s}_foot"] - rest[f"{s}_shin"]))
+        legs.append(humanoid / source)
+    scale = float(np.mean(legs))
+    hip_mid = scale * pos[:, [index[h] for h in skeleton.hips]].mean(axis=1)
+    offset = 0.5 * (rest["l_thigh"] + rest["r_thigh"]) - rest["pelvis"]
+    root_pos = hip_mid - body_rot[:, 0] @ offset
+    joint_pos = scale * joint_pos
+    joint_pos[:, 0] = root_pos
+    return SourceBodies(body_rot, root_pos, joint_pos, corrections, scale)
 
 
 def _continuous_quat(q_xyzw: np.ndarray) -> np.ndarray:
@@ -135,28 +336,40 @@ def _continuous_quat(q_xyzw: np.ndarray) -> np.ndarray:
 
 
 def retarget_clip(clip: BvhClip, model: mujoco.MjModel | None = None,
-                  config: RetargetConfig = RetargetConfig()) -> RetargetResult:
+                  config: RetargetConfig = RetargetConfig(),
+                  skeleton: SkeletonMap | None = None) -> RetargetResult:
+    """Retarget a parsed clip; ``skeleton`` (default: chosen by :func:`skeleton_map`) says
+    how its joints drive the humanoid."""
     fps = config.fps
     model = load_model() if model is None else model
+    skeleton = skeleton_map(clip) if skeleton is None else skeleton
     layout = JointLayout.from_model(model)
     name = clip.path.stem
     defects: list[Defect] = []
-    units = spec.BVH_UNITS_TO_M
-    kept_joints = [b.bvh for b in spec.BODIES]
+    units = skeleton.units_to_m
+    kept_joints = [skeleton.joints[b.name] for b in spec.BODIES]
 
-    defects += validate.skeleton_mismatch(
-        clip.skeleton, reference_skeleton(),
-        kept_joints + [j for b in spec.BODIES for j in b.bvh_parent_chain], units)
+    if skeleton.reference:
+        defects += validate.skeleton_mismatch(
+            clip.skeleton, reference_skeleton(),
+            kept_joints + [j for b in spec.BODIES for j in b.bvh_parent_chain], units)
+    else:
+        defects += validate.missing_joints(clip.skeleton, skeleton.required_joints())
     if any(d.kind == "missing_joint" for d in defects):
         missing = [d.detail for d in defects if d.kind == "missing_joint"]
         raise ValueError(f"{clip.path}: not a CMU-layout skeleton: {'; '.join(missing)}")
 
     first = 0
-    if clip.num_frames > 1 and validate.is_rest_frame(clip, ARM_JOINTS, 0):
+    if clip.num_frames > 1 and validate.is_rest_frame(clip, list(skeleton.rest_joints), 0):
         first = 1
         defects.append(Defect("rest_frame", (0,), "frame 0 is the added T-pose",
                               "dropped"))
     else:
+        if skeleton.tpose_rest:
+            joints = ", ".join(skeleton.rest_joints)
+            raise ValueError(f"{clip.path}: frame 0 is not a T-pose ({joints} not all at "
+                             f"zero), and the {skeleton.name} skeleton's rest pose is its "
+                             "T-pose frame")
         defects.append(Defect("no_rest_frame", (), "frame 0 is not a T-pose",
                               "kept: every frame is treated as motion"))
 
@@ -179,24 +392,23 @@ def retarget_clip(clip: BvhClip, model: mujoco.MjModel | None = None,
         defects.append(Defect(d.kind, d.frames, d.detail, f"split there; {kept}"))
     defects += flips
 
-    rot, pos = _bvh_globals(clip)
-    rot, pos = rot[start:end], pos[start:end]
+    src = source_bodies(clip, skeleton, model)
+    rot, src_root, src_joints = (src.rot[start:end], src.root_pos[start:end],
+                                 src.joint_pos[start:end])
     src_t = np.arange(end - start) / clip.fps
     dst_t = np.arange(0.0, src_t[-1] + 1e-9, 1.0 / fps)
     source_frames = start + dst_t * clip.fps
-    index = {j.name: i for i, j in enumerate(clip.skeleton.joints)}
 
     # Root: linear position, Slerp rotation.
-    root_i = index[spec.BODIES[0].bvh]
-    root_pos = np.stack([np.interp(dst_t, src_t, pos[:, root_i, k]) for k in range(3)], axis=1)
-    root_rot = Slerp(src_t, Rotation.from_matrix(rot[:, root_i]))(dst_t)
+    root_pos = np.stack([np.interp(dst_t, src_t, src_root[:, k]) for k in range(3)], axis=1)
+    root_rot = Slerp(src_t, Rotation.from_matrix(rot[:, 0]))(dst_t)
     root_quat = _continuous_quat(root_rot.as_quat())
 
     angles = np.zeros((len(dst_t), layout.num_joints))
     column = 0
-    for body in spec.BODIES[1:]:
-        parent = spec.body(body.parent)
-        local = np.swapaxes(rot[:, index[parent.bvh]], 1, 2) @ rot[:, index[body.bvh]]
+    position = {b.name: i for i, b in enumerate(spec.BODIES)}
+    for i, body in enumerate(spec.BODIES[1:], start=1):
+        local = np.swapaxes(rot[:, position[body.parent]], 1, 2) @ rot[:, i]
         local_rot = Slerp(src_t, Rotation.from_matrix(local))(dst_t)
         euler = np.unwrap(local_rot.as_euler(body.hinge_order.upper()), axis=0)
         angles[:, column:column + 3] = euler
@@ -217,11 +429,12 @@ def retarget_clip(clip: BvhClip, model: mujoco.MjModel | None = None,
     sole_z -= ground
     defects += _floor_defects(sole_z, fps, source_frames, config.uneven_floor_m)
     defects += _backtracking(qpos[:, layout.root_qpos:layout.root_qpos + 2], fps,
-                             source_frames)
+                             source_frames, root_quat)
 
     # FK error: humanoid body origins against the BVH joint centres at the same times.
-    bvh_pos = np.stack([np.stack([np.interp(dst_t, src_t, pos[:, index[b.bvh], k])
-                                  for k in range(3)], axis=1) for b in spec.BODIES], axis=1)
+    bvh_pos = np.stack([np.stack([np.interp(dst_t, src_t, src_joints[:, i, k])
+                                  for k in range(3)], axis=1) for i in range(len(spec.BODIES))],
+                       axis=1)
     bvh_pos = tilt.apply(bvh_pos.reshape(-1, 3)).reshape(bvh_pos.shape)
     bvh_pos[..., 2] -= ground
     model_pos = poses.body_pos[:, layout.body_ids].copy()
@@ -240,7 +453,8 @@ def retarget_clip(clip: BvhClip, model: mujoco.MjModel | None = None,
     subject = name.split("_")[0] if "_" in name else ""
     motion = Motion(name, qpos, qvel, fps, str(clip.path), subject, source_frames, defects)
     return RetargetResult(motion, float(err.mean() * 100), float(err.max() * 100), per_joint,
-                          -ground, beyond, clip.fps, (start, end - 1))
+                          -ground, beyond, clip.fps, (start, end - 1), skeleton.name,
+                          src.scale, src.rest_correction_deg)
 
 
 def _stance_height(sole_z: np.ndarray, fps: float) -> np.ndarray:
@@ -305,13 +519,27 @@ def _floor_defects(sole_z: np.ndarray, fps: float, source_frames: np.ndarray,
     return out
 
 
-def _backtracking(root_xy: np.ndarray, fps: float, source_frames: np.ndarray) -> list[Defect]:
+def _backtracking(root_xy: np.ndarray, fps: float, source_frames: np.ndarray,
+                  root_quat: np.ndarray | None = None) -> list[Defect]:
     """A walk's pelvis never moves backwards; a clip where it does often is not a clean walk
-    (07_12 surges forward and slides back every step)."""
+    (07_12 surges forward and slides back every step). "Backwards" is against the net
+    direction of travel, or, for a walk whose pelvis heading (from ``root_quat``, w x y z)
+    turns by more than TURNING_WALK_DEG, against where the pelvis faces: a walk that turns
+    round has no single direction of travel."""
     net = root_xy[-1] - root_xy[0]
-    if len(root_xy) < 3 or np.linalg.norm(net) < 0.1:
+    if len(root_xy) < 3:
         return []
-    speed = np.gradient(root_xy @ (net / np.linalg.norm(net)), 1.0 / fps)
+    yaw = None
+    if root_quat is not None:
+        fwd = Rotation.from_quat(root_quat[:, [1, 2, 3, 0]]).apply([1.0, 0.0, 0.0])
+        yaw = np.unwrap(np.arctan2(fwd[:, 1], fwd[:, 0]))
+    if yaw is not None and np.degrees(np.ptp(yaw)) > TURNING_WALK_DEG:
+        velocity = np.gradient(root_xy, 1.0 / fps, axis=0)
+        speed = velocity[:, 0] * np.cos(yaw) + velocity[:, 1] * np.sin(yaw)
+    elif np.linalg.norm(net) < 0.1:
+        return []
+    else:
+        speed = np.gradient(root_xy @ (net / np.linalg.norm(net)), 1.0 / fps)
     back = speed < -BACKTRACK_SPEED_M_S
     if back.mean() <= BACKTRACK_MAX_FRACTION:
         return []

@@ -96,6 +96,13 @@ def skeleton_mismatch(skeleton: BvhSkeleton, reference: BvhSkeleton,
     return out
 
 
+def missing_joints(skeleton: BvhSkeleton, joints: list[str]) -> list[Defect]:
+    """A ``missing_joint`` defect for each of ``joints`` that the skeleton lacks."""
+    names = {j.name for j in skeleton.joints}
+    return [Defect("missing_joint", (), f"the file has no joint {name!r}", "cannot retarget")
+            for name in joints if name not in names]
+
+
 def continuous_segments(num_frames: int, first: int, cuts: list[Defect],
                         fps: float) -> list[tuple[int, int]]:
     """Frame ranges [start, end) from ``first`` to ``num_frames`` split at each defect's
