@@ -136,7 +136,8 @@ def _generate(args: argparse.Namespace) -> int:
         bvh_dir=args.bvh_dir, out=args.out, takes=args.takes, seed=args.seed,
         actions=tuple(a for a in args.actions.split(",") if a), workers=args.workers,
         width=args.size[0], height=args.size[1], compressed=not args.raw_images,
-        vio_noise=not args.no_vio_noise)
+        vio_noise=not args.no_vio_noise,
+        turns_dir=None if args.no_real_turns else (args.turns_dir or GenerateConfig.turns_dir))
     try:
         manifest = generate(config, progress=not args.quiet)
     except GenerateError as exc:
@@ -392,6 +393,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--raw-images", action="store_true",
                    help="write sensor_msgs/Image (rgb8) instead of JPEG CompressedImage")
     p.add_argument("--no-vio-noise", action="store_true", help="VIO equals the true camera pose")
+    p.add_argument("--turns-dir", help="real turning walks (MotionBuilder-skeleton BVH) whose "
+                                       "turns the takes use (default: the shipped five)")
+    p.add_argument("--no-real-turns", action="store_true",
+                   help="synthesised turns only (pivoting on the planted foot, rate-capped)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_generate)
 

@@ -35,6 +35,7 @@ from ego_pose_ros.atomic import save_arrays_atomic, write_text_atomic
 from ego_pose_ros.dataset.reader import load_manifest, take_paths
 from ego_pose_ros.dynamics import finetune as ft
 from ego_pose_ros.dynamics.evaluate import object_estimates, run_take
+from ego_pose_ros.dynamics.failsafe import OFF
 from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
 from ego_pose_ros.evaluation.bench import machine
@@ -130,7 +131,10 @@ class Harness:
                         "ours": PolicyRunner.from_checkpoint(self.policy, self.layout)}
         if self.runners["ours"].mean is None or self.runners["egopose"].mean is None:
             raise ValueError("both policies must be trained checkpoints")
-        self.tracker = PolicyRunner(None, self.layout, self.runners["ours"].env_config)
+        # PD tracking of the truth with no fail-safe: its physical falls say how performable
+        # the ground truth is (a fall puts it back on the truth of that frame)
+        self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
+            self.runners["ours"].env_config, failsafe=OFF))
 
     def finetuned(self, path: Path, variant: str) -> Path:
         """The fine-tuned checkpoint of a take (made once, then reused)."""
@@ -165,16 +169,22 @@ class Harness:
         trajectories = {"ground_truth": ref.gt_qpos, "poseReg": seed.kin_qpos,
                         "poseReg_vio": ref.kin_qpos}
 
-        def simulate(runner: PolicyRunner, name: str, target: TakeReference = ref) -> dict:
+        def simulate(runner: PolicyRunner, name: str) -> dict:
             boxes: dict = {}
-            qpos, falls, resets = run_take(runner, target, estimates, object_positions=boxes)
+            qpos, falls, resets = run_take(runner, ref, estimates, object_positions=boxes)
             trajectories[name] = qpos
             return _row(self.model, self.layout, qpos, ref, objects, boxes, falls, resets)
 
-        # the truth as the target, the true objects: PD tracking alone, the same fail-safe
+        # the truth as the target: PD tracking alone
         truth = dataclasses.replace(ref, kin_qpos=ref.gt_qpos,
                                     kin_joint_vel=self.layout.joint_velocities(ref.gt_qvel))
-        rows["ground_truth"] = simulate(self.tracker, "ground_truth_pd", truth)
+        true_tracks = {n: np.c_[p, 2 * np.arctan2(ref.object_quat[n][:, 3],
+                                                  ref.object_quat[n][:, 0])]
+                       for n, p in ref.object_position.items()}  # the objects where they are
+        boxes: dict = {}
+        qpos, falls, _ = run_take(self.tracker, truth, true_tracks, object_positions=boxes)
+        trajectories["ground_truth_pd"] = qpos
+        rows["ground_truth"] = _row(self.model, self.layout, qpos, ref, objects, boxes, falls)
 
         for name, runner in self.runners.items():
             rows[name] = simulate(runner, name)
@@ -436,7 +446,8 @@ def format_results(result: dict) -> str:
              "(fraction of takes), fall_resets (physical falls per take: head under 0.6 m or "
              "pelvis under 0.3 m), failsafe_resets (resets per take by the fail-safe: root "
              "tilt against the VIO-placed kinematic pose, head camera against VIO). Rows: "
-             "ground_truth is PD tracking of the true poses (no policy), poseReg the seed's "
+             "ground_truth is PD tracking of the true poses (no policy, no fail-safe: its "
+             "fall_resets say how performable the truth is), poseReg the seed's "
              "PoseReg (root integrated from the first frame), poseReg_vio the same poses "
              "placed on the VIO camera every frame (the targets the policies follow).", "",
              "## Held-out subjects (cross_subject_split)"
