@@ -430,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
     p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
-    p.add_argument("--variant", choices=("ours", "egopose"),
+    p.add_argument("--variant", choices=("ours", "egopose", "ours_rfc"),
                    help="overrides the config's variant (default ours)")
     p.add_argument("--config", help="YAML of PPOConfig fields (see config/train_policy.yaml)")
     p.add_argument("--resume", action="store_true", help="continue from --out")

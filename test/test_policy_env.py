@@ -180,3 +180,34 @@ def test_the_vector_env_steps_each_copy_as_a_lone_env_would(refs, layout):
     assert ends >= K  # every copy went through a reset
     with pytest.raises(ValueError, match="shape"):
         vec.step(np.zeros((K - 1, layout.num_joints)))
+
+
+def test_residual_root_force_pushes_the_root_and_is_kept_small_by_its_term(refs, layout):
+    from ego_pose_ros.dynamics import action as act
+
+    J = layout.num_joints
+    env = EgoPoseEnv(refs, layout, "ours_rfc", EnvConfig(failsafe=dataclasses.replace(
+        EnvConfig().failsafe, max_tilt_deg=0.0, max_head_m=0.0)))
+    assert env.action_space.shape == (J + 6,)
+    assert env.observation_space.shape == EgoPoseEnv(refs, layout, "ours").observation_space.shape
+    assert env.reward_term_names[-1] == "r_rfc"
+    runs = {}
+    for name, force in (("none", 0.0), ("forward", 1.0)):
+        env.reset(options={"take": 0, "frame": 10, "init": "ground_truth"})
+        start = layout.root_pos(env.sim.qpos())
+        a = np.zeros(J + 6)
+        a[J] = force  # forward in the heading frame, clipped at 1 = RFC_FORCE_N
+        for _ in range(5):
+            _, r, _, _, info = env.step(a)
+        heading = env.sim.data.xmat[env.sim.model.body("pelvis").id].reshape(3, 3)[:, 0]
+        runs[name] = (float(np.dot(layout.root_pos(env.sim.qpos()) - start, heading[:2].tolist()
+                                   + [0.0])), info)
+    assert runs["forward"][0] > runs["none"][0] + 0.01
+    assert runs["none"][1]["reward_terms"]["r_rfc"] == 1.0
+    assert runs["forward"][1]["reward_terms"]["r_rfc"] == pytest.approx(np.exp(-1.0))
+    assert runs["forward"][1]["force_N"] == pytest.approx(act.RFC_FORCE_N)
+    # clipped: twice the limit is the limit
+    share = act.wrench_share("ours_rfc", layout, np.r_[np.zeros(J), 2.0, 0, 0, 0, 0, -3.0])
+    wrench = act.root_wrench(share, np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]))
+    np.testing.assert_allclose(wrench, [0.0, act.RFC_FORCE_N, 0, 0, 0, -act.RFC_TORQUE_NM],
+                               atol=1e-9)  # a quarter turn: forward is +y

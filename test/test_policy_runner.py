@@ -149,7 +149,7 @@ def test_evaluate_policy_cli_json(sample_data, tiny_policy):
         assert set(method) == {"sit", "push", "avoid", "overall"}
         for row in method.values():
             assert set(row) == {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe",
-                                "fall_resets", "failsafe_resets"}
+                                "fall_resets", "failsafe_resets", "force_N", "torque_Nm"}
             assert all(np.isfinite(v) for v in row.values())
     bad = subprocess.run([str(exe), "evaluate-policy", "--data", str(sample_data), "--policy",
                           str(sample_data / "manifest.json")], capture_output=True, text=True,
@@ -166,6 +166,23 @@ def test_the_failsafe_sweep_measures_each_setting(sample_data, sample_refs):
     assert off["failsafe_resets"] == 0.0 < on["failsafe_resets"]
     assert result["best"] in result["rows"]
     assert "<- chosen" in format_sweep(result)
+    budget = off["fall_resets"] + off["failsafe_resets"]
+    assert on["fall_resets"] + on["failsafe_resets"] > budget
     strict = sweep_failsafe(sample_data, None, "all", 2, tilts=(0.0, 20.0), heads=(0.0,),
-                            max_resets=0.0)
-    assert strict["best"]["max_tilt_deg"] == 0.0  # the only setting without resets
+                            max_resets=budget)
+    assert strict["best"]["max_tilt_deg"] == 0.0  # the only setting within the budget
+
+
+def test_a_residual_force_policy_trains_runs_and_reports_its_help(sample_refs, refs, layout,
+                                                                   tmp_path):
+    out = tmp_path / "rfc.pt"
+    cfg = PPOConfig(variant="ours_rfc", workers=1, samples_per_iter=256, iterations=2,
+                    epochs=1, minibatch=128, value_warmup_iters=1, horizon=10, hidden=(32, 32))
+    history = train_policy(sample_refs, out, cfg, log=lambda *_: None)["history"]
+    assert "r_rfc" in history[-1] and sum(history[-1]["ends"].values()) > 0
+    runner = pol.PolicyRunner.from_checkpoint(out, layout)
+    assert runner.variant == "ours_rfc"
+    qpos, falls, resets = run_take(runner, refs[2], {})
+    assert np.isfinite(qpos).all()
+    # the untrained mean is zero, so the help is the policy's own; it is counted per frame
+    assert runner.steps == refs[2].num_frames - 1 and runner.mean_force_N >= 0.0

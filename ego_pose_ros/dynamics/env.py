@@ -23,7 +23,9 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics import reward as rw
+from ego_pose_ros.dynamics.action import target_angles
 from ego_pose_ros.dynamics.failsafe import FailSafe
 from ego_pose_ros.dynamics.observation import ObjectBatch, ObservationLayout, observations
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
@@ -70,19 +72,6 @@ class EnvConfig:
         if isinstance(d.get("failsafe"), dict):
             d["failsafe"] = FailSafe(**d["failsafe"])
         return cls(**d)
-
-
-def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
-                  kin_qpos: np.ndarray, action_ref=()) -> np.ndarray:
-    """The PD target of every hinge (..., J) for actions (..., J) and kinematic poses
-    (..., nq): the kinematic pose plus the residual (ours), or the action about
-    ``action_ref`` (egopose: its a_ref, the mean training pose; empty: about zero), within
-    the joint ranges."""
-    if variant == "ours":
-        base = kin_qpos[..., layout.joint_qpos]
-    else:
-        base = np.asarray(action_ref, float) if len(action_ref) else 0.0
-    return np.clip(base + action, layout.joint_range[:, 0], layout.joint_range[:, 1])
 
 
 MAX_SCENE_STATES = 8  # per environment; each is 0.6 MB, and another costs 1 ms to make
@@ -141,10 +130,14 @@ def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
         raise RuntimeError("call reset() before step()")
     L, cfg = envs[0].layout, envs[0].config
     kin = np.stack([e.ref.kin_qpos[e.t + 1] for e in envs])
-    targets = target_angles(envs[0].variant, L, actions, kin, cfg.action_ref)
+    variant = envs[0].variant
+    targets = target_angles(variant, L, actions, kin, cfg.action_ref)
+    share = act.wrench_share(variant, L, actions)
+    wrench = None if share is None else act.root_wrench(
+        share, np.stack([L.root_quat(e.sim.data.qpos) for e in envs]))
     fell = np.empty(len(envs), bool)
     for i, e in enumerate(envs):
-        fell[i] = e.sim.step(targets[i])
+        fell[i] = e.sim.step(targets[i], None, None if wrench is None else wrench[i])
         e.t += 1
     qpos, qvel, xpos, xquat = _state(envs)
     terms = _terms(envs, qpos, qvel, xpos, xquat)
@@ -157,10 +150,16 @@ def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
         np.stack([e.ref.vio_position[e.t] for e in envs])) & ~fell
     terminated = fell | lost | failsafe
     truncated = ~terminated & np.array([e.t >= e.end for e in envs])
+    reward = rw.total(terms, cfg.weights)
+    if share is not None:
+        terms["r_rfc"] = act.rfc_term(share)
+        reward = (1.0 - act.RFC_WEIGHT) * reward + act.RFC_WEIGHT * terms["r_rfc"]
     info = {"reward_terms": terms, "fell": fell, "lost": lost, "failsafe": failsafe,
             "root_error_m": root_error, "frame": np.array([e.t for e in envs])}
-    return (_observations(envs, qpos, qvel, xpos), rw.total(terms, cfg.weights), terminated,
-            truncated, info)
+    if wrench is not None:
+        info["force_N"] = np.linalg.norm(wrench[:, :3], axis=1)
+        info["torque_Nm"] = np.linalg.norm(wrench[:, 3:], axis=1)
+    return (_observations(envs, qpos, qvel, xpos), reward, terminated, truncated, info)
 
 
 class EgoPoseEnv(gym.Env):
@@ -181,9 +180,13 @@ class EgoPoseEnv(gym.Env):
                                             references[0].phi.shape[1],
                                             self.config.root_target)
         self.variant = variant
+        if variant == "ours_rfc":
+            self.reward_term_names = rw.TERMS + ("r_rfc",)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_layout.dim,),
                                                 np.float32)
-        self.action_space = gym.spaces.Box(-np.inf, np.inf, (layout.num_joints,), np.float32)
+        self.action_space = gym.spaces.Box(-np.inf, np.inf,
+                                           (act.action_dim(variant, layout.num_joints),),
+                                           np.float32)
         self._scenes = {} if scenes is None else scenes
         self._sims: dict[int, SceneSim] = {}  # this environment's own states, latest last
         self.ref: TakeReference | None = None
@@ -262,7 +265,8 @@ class EgoPoseEnv(gym.Env):
         info = {"reward_terms": {k: float(v[0]) for k, v in info["reward_terms"].items()},
                 "fell": bool(info["fell"][0]), "lost": bool(info["lost"][0]),
                 "failsafe": bool(info["failsafe"][0]),
-                "root_error_m": float(info["root_error_m"][0]), "frame": self.t}
+                "root_error_m": float(info["root_error_m"][0]), "frame": self.t,
+                **{k: float(info[k][0]) for k in ("force_N", "torque_Nm") if k in info}}
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
 
@@ -302,10 +306,10 @@ class EgoPoseVectorEnv(gym.vector.VectorEnv):
         return np.stack(obs), {"reset": infos}
 
     def step(self, actions):
-        L, K = self.layout, self.num_envs
+        K, A = self.num_envs, self.single_action_space.shape[0]
         actions = np.asarray(actions, float)
-        if actions.shape != (K, L.num_joints) or not np.all(np.isfinite(actions)):
-            raise ValueError(f"expected finite actions of shape {(K, L.num_joints)}, found "
+        if actions.shape != (K, A) or not np.all(np.isfinite(actions)):
+            raise ValueError(f"expected finite actions of shape {(K, A)}, found "
                              f"shape {actions.shape}")
         obs, rewards, terminated, truncated, info = _advance(self.envs, actions)
         done = terminated | truncated

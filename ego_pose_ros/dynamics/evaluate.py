@@ -30,7 +30,7 @@ from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectT
 from ego_pose_ros.scene.objects import SceneObject
 
 TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "fall_resets",
-              "failsafe_resets")
+              "failsafe_resets", "force_N", "torque_Nm")
 
 
 def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,
@@ -100,7 +100,7 @@ def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.n
     if camera is None:
         camera = (ref.vio_position, ref.vio_quat)
     cam = (lambda t: (camera[0][t], camera[1][t]))
-    runner.fall_resets = runner.failsafe_resets = 0
+    runner.reset_counts()
     # moving as the kinematic pose moves from frame 0 to 1, as training starts episodes
     _, v0 = kinematic_state(runner.layout, ref.kin_qpos[min(1, T - 1)], ref.kin_qpos[0],
                             ref.kin_joint_vel[0], 30.0)
@@ -141,6 +141,7 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
             qpos, falls, resets = run_take(runner, ref, estimates)
             m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
             m["fall_resets"], m["failsafe_resets"] = float(falls), float(resets)
+            m["force_N"], m["torque_Nm"] = runner.mean_force_N, runner.mean_torque_Nm
             row = {k: m[k] for k in TABLE_KEYS}
             rows[name].append((ref.action, row))
             entry[name] = row

@@ -39,7 +39,8 @@ import numpy as np
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dataset.record import head_camera_track
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.env import EnvConfig, target_angles
+from ego_pose_ros.dynamics import action as act
+from ego_pose_ros.dynamics.env import EnvConfig
 from ego_pose_ros.humanoid.placement import at_camera, kinematic_state
 from ego_pose_ros.dynamics.observation import observation
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_ppo
@@ -214,7 +215,9 @@ class FinetuneEnv(gym.Env):
                                    float(pretrained.get("obs_clip", 5.0)))
         D = self.obs_layout.dim
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (D,), np.float32)
-        self.action_space = gym.spaces.Box(-np.inf, np.inf, (layout.num_joints,), np.float32)
+        self.variant = pretrained["variant"]
+        self.action_space = gym.spaces.Box(
+            -np.inf, np.inf, (act.action_dim(self.variant, layout.num_joints),), np.float32)
         self._mean: np.ndarray | None = None
         self._obs: np.ndarray | None = None
         self._head_prev: np.ndarray | None = None
@@ -291,7 +294,11 @@ class FinetuneEnv(gym.Env):
                              f"found shape {action.shape}")
         g = self.target
         self._prev_obs = self._obs
-        fell = self.sim.step(target_angles("ours", self.layout, action, g.kin_qpos[self.t + 1]))
+        share = act.wrench_share(self.variant, self.layout, action)
+        wrench = None if share is None else act.root_wrench(
+            share, self.layout.root_quat(self.sim.data.qpos))
+        fell = self.sim.step(act.target_angles(self.variant, self.layout, action,
+                                               g.kin_qpos[self.t + 1]), None, wrench)
         self.t += 1
         terms = self.terms()
         self._mean = None
@@ -328,8 +335,9 @@ def finetune(bag: str | Path, policy: str | Path | None, out: str | Path,
     ``out`` (a policy checkpoint ``ego_pose run --policy`` takes)."""
     policy = Path(policy or pol.DEFAULT_CHECKPOINT)
     pretrained = pol.load(policy)
-    if pretrained["variant"] != "ours":
-        raise ValueError(f"{policy}: fine-tuning needs a residual (ours) policy, found "
+    if pretrained["variant"] not in act.RESIDUAL_VARIANTS:
+        raise ValueError(f"{policy}: fine-tuning needs a residual policy "
+                         f"({', '.join(act.RESIDUAL_VARIANTS)}), found "
                          f"{pretrained['variant']!r}")
     target = build_target(bag, kinematic)
     with tempfile.TemporaryDirectory() as tmp:

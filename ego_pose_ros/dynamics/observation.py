@@ -19,7 +19,7 @@ q_bar_t (kinematic target of the frame being simulated): root height; gravity in
     heading difference (cos, sin), so that the simulation can follow the target's trajectory
     and not only its local motion.
 
-The EgoPose baseline sees z_t and phi_t only.
+The EgoPose baseline sees z_t and phi_t only; ours_rfc sees what ours sees.
 """
 
 from __future__ import annotations
@@ -28,12 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ego_pose_ros.dynamics.action import RESIDUAL_VARIANTS, VARIANTS
 from ego_pose_ros.humanoid.layout import JointLayout
 
 OBJECT_SLOTS = 3
 OBJECT_KINDS = ("chair", "box", "obstacle")
 OBJECT_FEATURES = 1 + len(OBJECT_KINDS) + 3 + 2 + 3
-VARIANTS = ("ours", "egopose")
 
 
 # Every function below takes one sample or a batch: arrays with any leading dimensions
@@ -97,11 +97,11 @@ class ObservationLayout:
 
     @property
     def object_dim(self) -> int:
-        return OBJECT_SLOTS * OBJECT_FEATURES if self.variant == "ours" else 0
+        return OBJECT_SLOTS * OBJECT_FEATURES if self.variant in RESIDUAL_VARIANTS else 0
 
     @property
     def kinematic_dim(self) -> int:
-        if self.variant != "ours":
+        if self.variant not in RESIDUAL_VARIANTS:
             return 0
         return 1 + 3 + 3 * self.num_joints + 3 + 1 + (5 if self.root_target else 0)
 
@@ -248,7 +248,7 @@ def observations(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel,
     targets (N, nq), (N, nq) or None, (N, J)."""
     z, yaw = humanoid_features(layout, qpos, qvel, body_pos)
     parts = [z, np.asarray(phi, float)]
-    if obs_layout.variant == "ours":
+    if obs_layout.variant in RESIDUAL_VARIANTS:
         root = qpos[..., layout.root_qpos:layout.root_qpos + 3]
         parts.append(object_features(objects or ObjectBatch.from_lists([[]] * len(qpos)),
                                      root, yaw))

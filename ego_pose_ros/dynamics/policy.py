@@ -27,7 +27,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from ego_pose_ros.dynamics.env import EnvConfig, target_angles
+from ego_pose_ros.dynamics import action as act
+from ego_pose_ros.dynamics.env import EnvConfig
 from ego_pose_ros.humanoid.placement import at_camera, kinematic_state
 from ego_pose_ros.dynamics.observation import ObservationLayout, observation
 from ego_pose_ros.dynamics.sim import SceneSim
@@ -171,7 +172,23 @@ class PolicyRunner:
         self.sim: SceneSim | None = None
         self.fall_resets = 0
         self.failsafe_resets = 0
+        self.force_N_sum = self.torque_Nm_sum = 0.0  # ours_rfc's root help, summed over steps
+        self.steps = 0
         self._kin_prev: np.ndarray | None = None
+
+    def reset_counts(self) -> None:
+        """Zero the falls, fail-safe resets and root-force sums (a new take)."""
+        self.fall_resets = self.failsafe_resets = self.steps = 0
+        self.force_N_sum = self.torque_Nm_sum = 0.0
+
+    @property
+    def mean_force_N(self) -> float:
+        """Mean |root force| per control step (ours_rfc; 0 for the other variants)."""
+        return self.force_N_sum / self.steps if self.steps else 0.0
+
+    @property
+    def mean_torque_Nm(self) -> float:
+        return self.torque_Nm_sum / self.steps if self.steps else 0.0
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None,
@@ -246,8 +263,15 @@ class PolicyRunner:
             self._rebuild(list(objects))
         a = self.action(kin_qpos, kin_joint_vel, phi)
         variant = "ours" if self.variant == "zero_residual" else self.variant
-        fell = self.sim.step(target_angles(variant, self.layout, a, kin_qpos,
-                                           self.env_config.action_ref))
+        share = act.wrench_share(variant, self.layout, a)
+        wrench = None if share is None else act.root_wrench(
+            share, self.layout.root_quat(self.sim.data.qpos))
+        if wrench is not None:
+            self.force_N_sum += float(np.linalg.norm(wrench[:3]))
+            self.torque_Nm_sum += float(np.linalg.norm(wrench[3:]))
+        self.steps += 1
+        fell = self.sim.step(act.target_angles(variant, self.layout, a, kin_qpos,
+                                               self.env_config.action_ref), None, wrench)
         L, d = self.layout, self.sim.data
         unsafe = not fell and bool(self.env_config.failsafe.triggered(
             L.root_quat(d.qpos[:L.nq]), L.root_quat(kin_qpos),

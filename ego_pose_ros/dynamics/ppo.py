@@ -45,7 +45,8 @@ from ego_pose_ros.dynamics.reward import TERMS
 class PPOConfig:
     variant: str = "ours"
     """ours: residual on the kinematic pose, with objects and the kinematic target in the state;
-    egopose: the action is the PD target, the state is the humanoid and phi only."""
+    egopose: the action is the PD target, the state is the humanoid and phi only; ours_rfc:
+    ours plus a residual force and torque on the root (dynamics/action.py)."""
     seed: int = 0
     """Seeds torch, the workers' environments and their action noise."""
     workers: int = 2
@@ -398,7 +399,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     torch.manual_seed(cfg.seed)
     probe = make_env()
     layout = probe.layout
-    obs_layout, D, A = probe.obs_layout, probe.obs_layout.dim, layout.num_joints
+    obs_layout, D, A = probe.obs_layout, probe.obs_layout.dim, probe.action_space.shape[0]
     policy_net = pol.PolicyNet(D, A, tuple(cfg.hidden))
     value_net = pol.ValueNet(D, tuple(cfg.hidden))
     opt_pi = torch.optim.Adam(policy_net.parameters(), lr=cfg.policy_lr)

@@ -49,6 +49,7 @@ class SceneSim:
         self.tracker = PDTracker(self.model, layout, substeps, servo=True)
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
+        self._pelvis = self.model.body("pelvis").id
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -69,12 +70,16 @@ class SceneSim:
                 d.qpos[adr + 3:adr + 7] = quat
             dof = int(self.model.jnt_dofadr[self.model.joint(f"{name}_free").id])
             d.qvel[dof:dof + 6] = 0.0
+        d.xfrc_applied[:] = 0.0
         self.tracker.reset(qpos, qvel)
 
-    def step(self, target_angles: np.ndarray, target_velocities: np.ndarray | None = None
-             ) -> bool:
+    def step(self, target_angles: np.ndarray, target_velocities: np.ndarray | None = None,
+             root_wrench: np.ndarray | None = None) -> bool:
         """One control step of PD tracking (``target_velocities``: optional velocity
-        feed-forward); True when the humanoid has fallen."""
+        feed-forward; ``root_wrench``: a world force (N) and torque (N m) on the pelvis held
+        through the step, the residual force of ours_rfc); True when the humanoid has
+        fallen."""
+        self.data.xfrc_applied[self._pelvis] = 0.0 if root_wrench is None else root_wrench
         self.tracker.step(target_angles, target_velocities)
         mujoco.mj_kinematics(self.model, self.data)
         return self.tracker.fallen()

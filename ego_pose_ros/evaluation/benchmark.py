@@ -53,7 +53,7 @@ EGOPOSE_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("policy_egopose.pt")
 METHODS = ("ground_truth", "poseReg", "poseReg_vio", "egopose", "ours", "ours_finetuned")
 MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
 EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets",
-              "failsafe_resets")
+              "failsafe_resets", "force_N", "torque_Nm")
 ROW_KEYS = MAIN_KEYS + EXTRA_KEYS
 ACTIONS = ("sit", "push", "avoid", "walk")
 INTERACTIONS = ("sit", "push", "avoid")
@@ -92,13 +92,17 @@ class BenchmarkConfig:
 
 
 def _row(model, layout, qpos, ref: TakeReference, objects, boxes, falls: int = 0,
-         resets: int = 0) -> dict:
+         resets: int = 0, runner: PolicyRunner | None = None) -> dict:
+    """One method's numbers on a take; ``runner``: the policy that simulated it (its mean
+    root force and torque per frame, zero but for ours_rfc)."""
     m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
     ok = interaction_success(ref.action, objects, qpos, ref.gt_qpos, boxes,
                              ref.object_position)
     return {**{k: float(m[k]) for k in ROW_KEYS if k in m},
             "success": None if ok is None else float(ok), "fall_resets": float(falls),
-            "failsafe_resets": float(resets)}
+            "failsafe_resets": float(resets),
+            "force_N": runner.mean_force_N if runner is not None else 0.0,
+            "torque_Nm": runner.mean_torque_Nm if runner is not None else 0.0}
 
 
 def aggregate_rows(rows: list[tuple[str, dict]]) -> dict:
@@ -173,7 +177,8 @@ class Harness:
             boxes: dict = {}
             qpos, falls, resets = run_take(runner, ref, estimates, object_positions=boxes)
             trajectories[name] = qpos
-            return _row(self.model, self.layout, qpos, ref, objects, boxes, falls, resets)
+            return _row(self.model, self.layout, qpos, ref, objects, boxes, falls, resets,
+                        runner)
 
         # the truth as the target: PD tracking alone
         truth = dataclasses.replace(ref, kin_qpos=ref.gt_qpos,
@@ -445,7 +450,9 @@ def format_results(result: dict) -> str:
              "skating (mm/frame in contact), penetration (mm below the floor), success "
              "(fraction of takes), fall_resets (physical falls per take: head under 0.6 m or "
              "pelvis under 0.3 m), failsafe_resets (resets per take by the fail-safe: root "
-             "tilt against the VIO-placed kinematic pose, head camera against VIO). Rows: "
+             "tilt against the VIO-placed kinematic pose, head camera against VIO), force_N "
+             "and torque_Nm (the mean residual force and torque on the root per frame, "
+             "ours_rfc's external help; zero for the others). Rows: "
              "ground_truth is PD tracking of the true poses (no policy, no fail-safe: its "
              "fall_resets say how performable the truth is), poseReg the seed's "
              "PoseReg (root integrated from the first frame), poseReg_vio the same poses "

@@ -13,7 +13,8 @@ Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
   /ego/pose/bodies (geometry_msgs/PoseArray: every humanoid body, world, humanoid order)
   /ego/pose/skeleton (visualization_msgs/MarkerArray: joints and bones, for RViz/Foxglove)
   /ego/sim/objects/<name>/pose (geometry_msgs/PoseStamped: the simulated objects)
-  /diagnostics (mode, checkpoint, fall resets, fail-safe resets, step time)
+  /diagnostics (mode, checkpoint, fall resets, fail-safe resets, the mean residual root force
+      and torque per frame (ours_rfc checkpoints; 0 otherwise), step time)
 Parameters:
   mode (string, "policy")  policy: the residual policy of ``checkpoint`` on the kinematic pose;
       zero_residual: plain PD tracking of the kinematic pose (the baseline)
@@ -229,6 +230,8 @@ class PhysicsPolicyNode(PipelineNode):
         self.publish(stamp, pos, quat)
         self.diag.values.update({"frames": self.frames, "fall_resets": self.runner.fall_resets,
                                  "failsafe_resets": self.runner.failsafe_resets,
+                                 "root_force_N_mean": round(self.runner.mean_force_N, 2),
+                                 "root_torque_Nm_mean": round(self.runner.mean_torque_Nm, 2),
                                  "step_ms_p50": round(float(np.median(self.step_ms[-300:])), 3)})
 
     # -- outputs -----------------------------------------------------------------------
