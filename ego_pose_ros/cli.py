@@ -308,7 +308,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         result = evaluate_benchmark(args.data, args.out, config, args.policy, args.egopose,
                                     args.kinematic, command=command,
                                     log=(lambda *_: None) if args.quiet else print,
-                                    cross_subject=args.cross_subject)
+                                    cross_subject=args.cross_subject, rfc=args.rfc)
     except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -489,6 +489,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--actions", help="only these actions, comma-separated (e.g. sit,push,avoid)")
     p.add_argument("--policy", help="our policy (default: the shipped one)")
     p.add_argument("--egopose", help="the EgoPose policy (default: the shipped one)")
+    p.add_argument("--rfc", help="an ours_rfc policy (residual root forces), run as one more "
+                                 "method")
     p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
     p.add_argument("--finetune-config", help="YAML of FinetuneConfig fields")
     p.add_argument("--finetune-minutes", type=float,

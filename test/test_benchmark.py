@@ -18,11 +18,18 @@ TINY = FinetuneConfig(workers=1, samples_per_iter=256, iterations=1, epochs=1, m
 
 @pytest.fixture(scope="module")
 def evaluated(sample_data, sample_refs, tmp_path_factory):
+    from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
+
+    rfc = tmp_path_factory.mktemp("rfc") / "rfc.pt"  # one more method: residual root forces
+    train_policy(sample_refs, rfc, PPOConfig(variant="ours_rfc", workers=1, samples_per_iter=256,
+                                             iterations=1, epochs=1, minibatch=128,
+                                             value_warmup_iters=0, horizon=10,
+                                             hidden=(32, 32)), log=lambda *_: None)
     out = tmp_path_factory.mktemp("bench") / "out"
     config = B.BenchmarkConfig(split="all", actions=("sit", "push"), ablation_takes=1,
                                finetune=TINY)
     return out, B.evaluate_benchmark(sample_data, out, config, command="test",
-                                     log=lambda *_: None)
+                                     log=lambda *_: None, rfc=rfc)
 
 
 def test_every_method_and_table_has_its_numbers(evaluated):
@@ -45,6 +52,11 @@ def test_every_method_and_table_has_its_numbers(evaluated):
         assert vio["E_root"] < seed["E_root"]
     # PD tracking of the truth itself: its falls are what every other row reads against
     assert on_disk["ground_truth"]["overall"]["E_root"] >= 0.0
+    assert on_disk["ground_truth"]["overall"]["failsafe_resets"] == 0.0  # no fail-safe there
+    # only the residual-force method gets help, and the tables say how much
+    assert on_disk["ours_rfc"]["overall"]["force_N"] >= 0.0
+    assert on_disk["ours"]["overall"]["force_N"] == 0.0
+    assert "ours_rfc below PoseReg and EgoPose on E_root" in "\n".join(B.checks(result))
     assert set(on_disk["ablation"]) == {name for name, _ in B.ABLATION_ROWS}
     # the ablation's own rows are the methods' rows on the same takes
     assert on_disk["ablation"]["residual"]["sit"] == on_disk["ours"]["sit"]

@@ -50,7 +50,9 @@ EGOPOSE_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("policy_egopose.pt")
 # with a performable truth; every other row reads against it); poseReg: the seed's PoseReg,
 # its root integrated from frame 0; poseReg_vio: the same poses placed on VIO every frame
 # (the strongest kinematic estimate here, and the targets the policies follow)
-METHODS = ("ground_truth", "poseReg", "poseReg_vio", "egopose", "ours", "ours_finetuned")
+# ours_rfc: ours with residual root forces, where a checkpoint is given (``rfc``)
+METHODS = ("ground_truth", "poseReg", "poseReg_vio", "egopose", "ours", "ours_rfc",
+           "ours_finetuned")
 MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
 EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets",
               "failsafe_resets", "force_N", "torque_Nm")
@@ -124,7 +126,7 @@ def aggregate_rows(rows: list[tuple[str, dict]]) -> dict:
 class Harness:
     def __init__(self, data_dir: Path, out: Path, config: BenchmarkConfig,
                  policy: str | Path | None, egopose: str | Path | None,
-                 kinematic: str | Path | None, log=print):
+                 kinematic: str | Path | None, log=print, rfc: str | Path | None = None):
         self.data_dir, self.out, self.config, self.log = Path(data_dir), Path(out), config, log
         self.model = load_model()
         self.layout = JointLayout.from_model(self.model)
@@ -135,6 +137,12 @@ class Harness:
                         "ours": PolicyRunner.from_checkpoint(self.policy, self.layout)}
         if self.runners["ours"].mean is None or self.runners["egopose"].mean is None:
             raise ValueError("both policies must be trained checkpoints")
+        self.rfc = Path(rfc) if rfc else None
+        if self.rfc is not None:
+            self.runners["ours_rfc"] = PolicyRunner.from_checkpoint(self.rfc, self.layout)
+            if self.runners["ours_rfc"].variant != "ours_rfc":
+                raise ValueError(f"{rfc}: expected an ours_rfc checkpoint, found "
+                                 f"{self.runners['ours_rfc'].variant}")
         # PD tracking of the truth with no fail-safe: its physical falls say how performable
         # the ground truth is (a fall puts it back on the truth of that frame)
         self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
@@ -162,7 +170,8 @@ class Harness:
         poses = cache.with_suffix(".qpos.npz")
         if cache.is_file() and poses.is_file():
             cached = json.loads(cache.read_text())
-            if set(variants) <= set(cached.get("ablation", {})) and "ground_truth" in cached:
+            if set(variants) <= set(cached.get("ablation", {})) and "ground_truth" in cached \
+                    and set(self.runners) <= set(cached):
                 return cached
         ref = TakeReference.load(ref_path)
         objects = [SceneObject.from_description(d) for d in ref.objects]
@@ -232,9 +241,11 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                        config: BenchmarkConfig = BenchmarkConfig(),
                        policy: str | Path | None = None, egopose: str | Path | None = None,
                        kinematic: str | Path | None = None, command: str = "",
-                       log=print, cross_subject: str | Path | None = None) -> dict:
+                       log=print, cross_subject: str | Path | None = None,
+                       rfc: str | Path | None = None) -> dict:
     """``cross_subject``: the results.json of a cross-subject run (``split_key``
-    "cross_subject_split", its own models), shown as this run's cross-subject table."""
+    "cross_subject_split", its own models), shown as this run's cross-subject table;
+    ``rfc``: an ours_rfc checkpoint, run as one more method."""
     data_dir, out = Path(data_dir), Path(out)
     cross_run = _cross_subject_run(cross_subject) if cross_subject else None
     out.mkdir(parents=True, exist_ok=True)
@@ -258,7 +269,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     by_name = {Path(r).name.split(".")[0]: r for r in refs}
     seed_by_name = {Path(r).name.split(".")[0]: r for r in seed_refs}
     refs = [by_name[p.name] for p in paths]
-    harness = Harness(data_dir, out, config, policy, egopose, kinematic, log)
+    harness = Harness(data_dir, out, config, policy, egopose, kinematic, log, rfc)
     per_action_seen: dict[str, int] = {}
     first_of_action: set[str] = set()
     entries = []
@@ -313,6 +324,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                      for k, v in dataclasses.asdict(config.finetune).items()}
         if config.finetune_enabled else None,
         "policy": str(harness.policy), "egopose": str(harness.egopose),
+        "rfc": str(harness.rfc) if harness.rfc else None,
         "kinematic": str(kinematic) if kinematic else None,
         "models_trained_on": trained_on(harness.policy, harness.egopose, kinematic),
         "machine": f"{machine()['cpu']}, {machine()['cores']} cores",
@@ -378,33 +390,41 @@ def _extra_table(block: dict, actions: list[str]) -> list[str]:
 
 
 def checks(result: dict) -> list[str]:
-    """What the tables are expected to show, each judged from the numbers."""
+    """What the tables are expected to show, each judged from the numbers: for ours, and for
+    ours_rfc where it ran."""
+    out = _checks(result, "ours")
+    if "ours_rfc" in result:
+        out += _checks({k: v for k, v in result.items() if k != "ours_finetuned"}, "ours_rfc")
+    return out
+
+
+def _checks(result: dict, name: str) -> list[str]:
     out = []
-    ours, others = result.get("ours"), [m for m in ("poseReg", "egopose") if m in result]
+    ours, others = result.get(name), [m for m in ("poseReg", "egopose") if m in result]
     if not ours:
         return out
     actions = [a for a in INTERACTIONS if a in ours]
     for k in ("E_root", "E_vel", "A_accel"):
-        bad = [f"{a} (ours {ours[a][k]:.3f}, {m} {result[m][a][k]:.3f})" for a in actions
+        bad = [f"{a} ({name} {ours[a][k]:.3f}, {m} {result[m][a][k]:.3f})" for a in actions
                for m in others if ours[a][k] >= result[m][a][k]]
-        out.append(f"- ours below PoseReg and EgoPose on {k} for every action: "
+        out.append(f"- {name} below PoseReg and EgoPose on {k} for every action: "
                    + ("yes" if not bad else "no: " + "; ".join(bad)))
     if "poseReg" in result:
         bad = [f"{a} ({ours[a]['E_joint']:.3f} vs {result['poseReg'][a]['E_joint']:.3f})"
                for a in actions if ours[a]["E_joint"] > 1.1 * result["poseReg"][a]["E_joint"]]
-        out.append("- ours within 10% of PoseReg on E_joint: "
+        out.append(f"- {name} within 10% of PoseReg on E_joint: "
                    + ("yes" if not bad else "no: " + "; ".join(bad)))
     if "poseReg_vio" in result:
         vio = result["poseReg_vio"]
         bad = [f"{a} ({ours[a]['E_root']:.3f} vs {vio[a]['E_root']:.3f})"
                for a in actions if ours[a]["E_root"] > 1.1 * vio[a]["E_root"]]
-        out.append("- ours within 10% of PoseReg placed on VIO on E_root: "
+        out.append(f"- {name} within 10% of PoseReg placed on VIO on E_root: "
                    + ("yes" if not bad else "no: " + "; ".join(bad)))
         for k in ("foot_skate_mm", "penetration_mm"):
             bad = [f"{a} ({ours[a][k]:.2f} vs {vio[a][k]:.2f})" for a in actions
                    if ours[a][k] is not None and vio[a][k] is not None
                    and ours[a][k] >= vio[a][k]]
-            out.append(f"- ours below PoseReg placed on VIO on {k}: "
+            out.append(f"- {name} below PoseReg placed on VIO on {k}: "
                        + ("yes" if not bad else "no: " + "; ".join(bad)))
     if "ours_finetuned" in result:
         f = result["ours_finetuned"]
@@ -416,7 +436,7 @@ def checks(result: dict) -> list[str]:
     if s:
         rate = float(np.mean([ours[a]["success"] for a in actions
                               if ours[a]["success"] is not None]))
-        out.append(f"- interaction success of ours at least 90%: "
+        out.append(f"- interaction success of {name} at least 90%: "
                    f"{'yes' if min(s) >= 0.9 else 'no'} (per action "
                    + ", ".join(f"{a} {_fmt(ours[a]['success'])}" for a in actions)
                    + f"; mean {rate:.2f})")
