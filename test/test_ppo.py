@@ -203,5 +203,6 @@ def test_a_worker_returns_each_environment_s_steps_contiguously(sample_refs):
     for k in range(29):
         if not buf["end"][k]:
             np.testing.assert_array_equal(buf["next_obs"][k], buf["obs"][k + 1])
-    assert buf["episodes"] and all(length <= 8 for _, length, _ in buf["episodes"])
+    assert buf["episodes"] and all(length <= 8 for _, length, _, _ in buf["episodes"])
+    assert {e[3] for e in buf["episodes"]} <= {"window_end", "fall", "failsafe", "lost"}
     assert np.all(buf["term"] <= buf["end"])
