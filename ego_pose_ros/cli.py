@@ -359,6 +359,14 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result["frames_out"] > 0 else 1
 
 
+def _policy_on_split(p: argparse.ArgumentParser, default_policy: str, default_split: str):
+    """The arguments of a verb that runs a policy over a data set's split."""
+    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
+    p.add_argument("--policy", help=f"policy checkpoint (default: {default_policy})")
+    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
+    p.add_argument("--split", default=default_split, choices=("train", "test", "all"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ego_pose",
@@ -440,13 +448,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser(
         "evaluate-policy", help="physics policy metrics and fall resets beside zero-residual PD",
         description="Run the physics policy over a split as it runs online (kinematic targets "
-                    "from the regressor, objects from the marker estimator, falls reset to the "
-                    "kinematic pose) and print E_root, E_joint, E_vel, A_accel, E_mpjpe and "
-                    "fall resets per action, beside PD tracking of the same targets.")
-    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
-    p.add_argument("--policy", help="policy checkpoint (default: the shipped one)")
-    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
-    p.add_argument("--split", default="test", choices=("train", "test", "all"))
+                    "from the regressor placed on VIO, objects from the marker estimator, falls "
+                    "and the fail-safe reset to the kinematic pose) and print E_root, E_joint, "
+                    "E_vel, A_accel, E_mpjpe, falls, fail-safe resets and the mean root force "
+                    "and torque per action, beside PD tracking of the same targets.")
+    _policy_on_split(p, "the shipped one", "test")
     p.add_argument("--takes", type=int, help="only the first K takes of the split")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_evaluate_policy)
@@ -457,10 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "with every pair of fail-safe thresholds (root tilt against the kinematic "
                     "pose, head camera against VIO) and print E_root, E_mpjpe, falls and "
                     "fail-safe resets per take for each.")
-    p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
-    p.add_argument("--policy", help="policy checkpoint (default: zero-residual PD)")
-    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
-    p.add_argument("--split", default="train", choices=("train", "test", "all"))
+    _policy_on_split(p, "zero-residual PD", "train")
     p.add_argument("--takes", type=int, default=24,
                    help="the first K takes of the split (default 24; 0: all)")
     p.add_argument("--max-resets", type=float, default=12.0,
