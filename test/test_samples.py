@@ -12,6 +12,9 @@ from ego_pose_ros.dataset.reader import read_take
 from ego_pose_ros.humanoid.model import cmu_dir
 
 SAMPLES = Path(__file__).resolve().parents[1] / "bags" / "samples"
+# the same command with the current generator (version 2: real turns); bags/samples, which the
+# tests and `make run` replay, are still the version 1 takes (bags/README.md)
+SAMPLES_V2 = SAMPLES.with_name("samples_v2")
 
 
 def test_three_samples_sit_push_avoid_under_30_mb():
@@ -38,7 +41,7 @@ def test_the_documented_command_reproduces_the_first_sample(tmp_path, layout):
     config = G.GenerateConfig(bvh_dir=str(cmu_dir()), out=str(tmp_path / "s"), takes=1, seed=7,
                               actions=("sit", "push", "avoid"))
     G.generate(config, progress=False)
-    shipped = read_take(SAMPLES / "take_0000", layout, images=False)
+    shipped = read_take(SAMPLES_V2 / "take_0000", layout, images=False)
     fresh = read_take(tmp_path / "s" / "take_0000", layout, images=False)
     np.testing.assert_allclose(fresh.qpos, shipped.qpos, atol=1e-9)
     np.testing.assert_allclose(fresh.vio_position, shipped.vio_position, atol=1e-9)
