@@ -62,7 +62,9 @@ def test_a_fall_resets_to_the_kinematic_pose_and_is_counted(refs, layout, tiny_p
     out = runner.step(ref.kin_qpos[1], ref.kin_joint_vel[1], ref.phi[1], [])
     assert out.reset and runner.fall_resets == 1
     np.testing.assert_allclose(out.qpos, ref.kin_qpos[1])
-    # with the camera's VIO pose, the reset puts the kinematic pose's head camera there
+    # the targets come placed on VIO (kinematic.infer.take_targets, kinematic_node): with a
+    # camera pose far from the pose's own head camera, the reset is still the target itself,
+    # never placed a second time
     runner.reset(lying, [])
     cam_pos, yaw = np.array([1.0, -2.0, 1.6]), 0.7
     R = np.array([[0, -np.sin(yaw), np.cos(yaw)], [0, np.cos(yaw), np.sin(yaw)], [-1, 0, 0]])
@@ -70,12 +72,7 @@ def test_a_fall_resets_to_the_kinematic_pose_and_is_counted(refs, layout, tiny_p
     mujoco.mju_mat2Quat(quat, R.ravel())  # optical axis (z) along the heading, level
     out = runner.step(ref.kin_qpos[1], ref.kin_joint_vel[1], ref.phi[1], [], (cam_pos, quat))
     assert out.reset and runner.fall_resets == 2
-    cam = runner.sim.data.site_xpos[layout.head_camera_site]
-    np.testing.assert_allclose(cam[:2], cam_pos[:2], atol=1e-6)
-    axis = runner.sim.data.site_xmat[layout.head_camera_site].reshape(3, 3)[:, 2]
-    assert np.arctan2(axis[1], axis[0]) == pytest.approx(yaw, abs=1e-6)
-    np.testing.assert_allclose(layout.joint_angles(out.qpos), layout.joint_angles(
-        ref.kin_qpos[1]))
+    np.testing.assert_allclose(out.qpos, ref.kin_qpos[1])
 
 
 def test_an_object_seen_later_joins_the_scene_and_the_humanoid_keeps_its_state(refs, layout):

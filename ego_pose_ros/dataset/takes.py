@@ -45,6 +45,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from ego_pose_ros.dataset import poses
 from ego_pose_ros.dataset.turns import SYNTH_MAX_YAW_RATE_DEG_S, TurnClip, smoothed_heading
 from ego_pose_ros.dataset.walks import BLEND_FRAMES, WalkFeatures, chain, integrate, splice
+from ego_pose_ros.geometry import yaw_quat
 from ego_pose_ros.humanoid import spec
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.scene.assemble import ROOM_HALF_M, build_scene, deepest_penetration
@@ -499,7 +500,7 @@ def _step_turn(model, data, layout: JointLayout, q0: np.ndarray, yaw0: float, ya
     soles = _sole_heights(model, data, layout, q0)
     pivot = min("lr", key=lambda side: soles[side])
     stand = poses.put_on_floor(model, data, layout, layout.compose_qpos(
-        np.r_[layout.root_pos(q0)[:2], 1.0], _yaw_quat(0.0), stand_angles))
+        np.r_[layout.root_pos(q0)[:2], 1.0], yaw_quat(0.0), stand_angles))
     # The stance's ankles relative to its root, in its heading frame (yaw 0 above).
     rel = {side: a - layout.root_pos(stand) for side, a in
            _ankles(model, data, layout, stand).items()}
@@ -547,10 +548,6 @@ def _step_turn(model, data, layout: JointLayout, q0: np.ndarray, yaw0: float, ya
     quat = out[:, layout.root_qpos + 3:layout.root_qpos + 7]
     quat[np.sum(quat * layout.root_quat(q0), axis=1) < 0] *= -1
     return out, out[-1].copy()
-
-
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([np.cos(0.5 * yaw), 0.0, 0.0, np.sin(0.5 * yaw)])
 
 
 def _arm_qpos(layout: JointLayout) -> np.ndarray:

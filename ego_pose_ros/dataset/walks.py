@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from ego_pose_ros import geometry
 from ego_pose_ros.humanoid import spec
 from ego_pose_ros.humanoid.kinematics import forward_kinematics
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -42,9 +43,7 @@ EXCLUDED_DEFECTS = ("root_backtracking", "uneven_floor")
 
 def heading(quat_wxyz: np.ndarray) -> np.ndarray:
     """Yaw (rad) of the root's forward (x) axis projected on the floor."""
-    R = Rotation.from_quat(np.asarray(quat_wxyz)[..., [1, 2, 3, 0]])
-    fwd = R.apply(np.array([1.0, 0.0, 0.0]))
-    return np.arctan2(fwd[..., 1], fwd[..., 0])
+    return geometry.heading(quat_wxyz)
 
 
 def _rot_z(yaw) -> Rotation:

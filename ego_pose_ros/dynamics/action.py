@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ego_pose_ros.geometry import heading
 from ego_pose_ros.humanoid.layout import JointLayout
 
 VARIANTS = ("ours", "egopose", "ours_rfc")
@@ -62,9 +63,7 @@ def wrench_share(variant: str, layout: JointLayout, action: np.ndarray) -> np.nd
 def root_wrench(share: np.ndarray, root_quat_wxyz: np.ndarray) -> np.ndarray:
     """(..., 6) world force (N) and torque (N m) on the root from the clipped shares
     (..., 6) in the root's heading frame (root quaternions (..., 4) w x y z)."""
-    q = np.asarray(root_quat_wxyz, float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    yaw = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    yaw = heading(root_quat_wxyz)
     c, s = np.cos(yaw), np.sin(yaw)
     out = np.empty(np.shape(share))
     for i, scale in ((0, RFC_FORCE_N), (3, RFC_TORQUE_NM)):

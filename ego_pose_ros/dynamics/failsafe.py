@@ -22,13 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def up_axes(quat_wxyz: np.ndarray) -> np.ndarray:
-    """(..., 3) the z axis of each rotation (w x y z) in the world."""
-    q = np.asarray(quat_wxyz, float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
-
+from ego_pose_ros.geometry import up_axes
 
 def tilt_error_deg(quat_wxyz: np.ndarray, target_quat_wxyz: np.ndarray) -> np.ndarray:
     """(...,) angle in degrees between the up axes of two root orientations (a tilt error that

@@ -22,14 +22,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import torch
 from torch import nn
 
 from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics.env import EnvConfig
-from ego_pose_ros.humanoid.placement import at_camera, kinematic_state
+from ego_pose_ros.humanoid.placement import kinematic_state
 from ego_pose_ros.dynamics.observation import ObservationLayout, observation
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -206,15 +205,14 @@ class PolicyRunner:
 
     def reset(self, initial_qpos: np.ndarray, objects: list[SceneObject] | None = None,
               initial_qvel: np.ndarray | None = None, camera=None) -> None:
-        """Start from ``initial_qpos``; with ``camera`` (VIO position, quaternion w x y z of the
-        head camera) the pose is first placed so that its head camera is there."""
+        """Start from ``initial_qpos``, the frame's kinematic target as it comes: placed on
+        VIO upstream, by the one placement function (:func:`at_camera`, through
+        ``kinematic.infer.take_targets`` and kinematic_node), never a second time here.
+        ``camera`` is accepted for symmetry with :meth:`step` and not used."""
         objects = list(objects or [])
         self.sim = self._scene(objects)
         q = self.layout.check_qpos(initial_qpos)
         v = np.zeros(self.layout.nv) if initial_qvel is None else np.asarray(initial_qvel, float)
-        if camera is not None:
-            q, v = at_camera(self.layout, self.sim.model, mujoco.MjData(self.sim.model), q, v,
-                             *camera)
         self.sim.reset(q, v, self._poses(objects))
         self._kin_prev = np.asarray(initial_qpos, float).copy()
 
@@ -240,22 +238,17 @@ class PolicyRunner:
         return self.mean(self.norm(obs.astype(float)))
 
     def reset_state(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray | None,
-                    kin_prev: np.ndarray | None, camera=None) -> tuple[np.ndarray, np.ndarray]:
-        """The state the fail-safe resets to: the kinematic pose, moving with the kinematic
-        velocities (root by finite difference from the previous frame), as training starts
-        episodes from a pose with its velocity; with ``camera``, placed at the camera's VIO
-        pose (:func:`at_camera`)."""
-        q, v = kinematic_state(self.layout, kin_qpos, kin_prev, kin_joint_vel,
+                    kin_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The state the fail-safe resets to: the kinematic pose (placed upstream, as in
+        :meth:`reset`), moving with the kinematic velocities (root by finite difference from
+        the previous frame), as training starts episodes from a pose with its velocity."""
+        return kinematic_state(self.layout, kin_qpos, kin_prev, kin_joint_vel,
                                1.0 / self.sim.dt)
-        if camera is not None:
-            q, v = at_camera(self.layout, self.sim.model, mujoco.MjData(self.sim.model), q, v,
-                             *camera)
-        return q, v
 
     def step(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray, phi: np.ndarray,
              objects: list[SceneObject] | None = None, camera=None) -> SimStep:
         """One frame. ``camera``: the head camera's VIO pose of the frame (position,
-        quaternion w x y z), used where the humanoid must be reset."""
+        quaternion w x y z), which the fail-safe checks the simulated head camera against."""
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
         kin_qpos = self.layout.check_qpos(kin_qpos)
@@ -279,7 +272,7 @@ class PolicyRunner:
         if fell or unsafe:
             self.fall_resets += int(fell)
             self.failsafe_resets += int(unsafe)
-            q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev, camera)
+            q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev)
             self.sim.reset(q, v, self.sim.object_poses())
         self._kin_prev = kin_qpos.copy()
         return SimStep(self.sim.qpos(), self.sim.qvel(), self.sim.body_pos().copy(),

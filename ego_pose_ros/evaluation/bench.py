@@ -162,6 +162,7 @@ def stages(policy: str | None = None) -> dict:
     from ego_pose_ros.dataset.reader import read_take
     from ego_pose_ros.dynamics.evaluate import objects_at
     from ego_pose_ros.dynamics.policy import PolicyRunner
+    from ego_pose_ros.geometry import object_yaw
     from ego_pose_ros.humanoid.layout import JointLayout
     from ego_pose_ros.humanoid.model import load_model
     from ego_pose_ros.kinematic.flow import FlowExtractor
@@ -195,7 +196,7 @@ def stages(policy: str | None = None) -> dict:
         found = markers.object_poses(im, K, take.vio_position[t], take.vio_quat_wxyz[t])
         t_det.append(time.perf_counter() - t0)
         for name, (p, q) in found.items():
-            first.setdefault(name, np.r_[p, 2 * np.arctan2(q[3], q[0])])
+            first.setdefault(name, np.r_[p, object_yaw(q)])
     objs = [SceneObject.from_description(d) for d in described]
     track = {n: np.tile(v, (T, 1)) for n, v in first.items()}
     runner = PolicyRunner.from_checkpoint(policy, layout)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from ego_pose_ros.geometry import heading
 from ego_pose_ros.humanoid.layout import JointLayout
 
 
@@ -37,8 +38,7 @@ def kinematic_state(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.ndar
 
 def root_yaw(layout: JointLayout, q: np.ndarray) -> float:
     """Heading of the root's x axis."""
-    w, x, y, z = layout.root_quat(q)
-    return float(np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)))
+    return float(heading(layout.root_quat(q)))
 
 
 def anchored(layout: JointLayout, q: np.ndarray, v: np.ndarray, root_pos: np.ndarray,

@@ -27,7 +27,6 @@ skipped with a warning.
 from __future__ import annotations
 
 import sys
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,7 +76,7 @@ class KinematicNode(PipelineNode):
         self.estimator.step(np.zeros(self.estimator.cfg.flow_shape, np.float32))
         self.started = False
         self.last_ns = -1
-        self.waiting: deque = deque(maxlen=MAX_WAITING)
+        self.waiting: dict[int, np.ndarray] = {}  # stamp -> flow waiting for its head pose
         self.heads: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # stamp -> VIO camera pose
         self.anchored = self.params.anchor == "vio"
         self.counts = {"flow": 0, "published": 0, "skipped": 0, "malformed": 0}
@@ -124,23 +123,19 @@ class KinematicNode(PipelineNode):
         if not self.started:
             return
         if not self.anchored:
-            while self.waiting:
-                s, grid = self.waiting.popleft()
-                self.process(s, grid)
+            for s in sorted(self.waiting):
+                self.process(s, self.waiting.pop(s))
             return
-        ready = [s for s, _ in self.waiting if s in self.heads]
+        ready = self.waiting.keys() & self.heads.keys()
         if not ready:
             return
         newest = max(ready)
-        kept = deque(maxlen=MAX_WAITING)
-        for s, grid in sorted(self.waiting, key=lambda item: item[0]):
+        for s in sorted(s for s in self.waiting if s <= newest):
+            grid = self.waiting.pop(s)
             if s in self.heads:
                 self.process(s, grid, self.heads.pop(s))
-            elif s > newest:
-                kept.append((s, grid))
             else:
                 self.counts["skipped"] += 1
-        self.waiting = kept
         for s in [s for s in self.heads if s <= newest]:
             del self.heads[s]
 
@@ -158,7 +153,9 @@ class KinematicNode(PipelineNode):
         if self.started and not self.anchored:
             self.process(stamp, grid)
             return
-        self.waiting.append((stamp, grid))
+        self.waiting[stamp] = grid
+        while len(self.waiting) > MAX_WAITING:
+            self.waiting.pop(min(self.waiting))
         self.drain()
 
     def process(self, stamp: int, grid: np.ndarray, camera=None) -> None:

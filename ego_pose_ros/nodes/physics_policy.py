@@ -5,7 +5,7 @@ Subscribes  [reliable]:
   /ego/kinematic/context (kinematic_node, 32FC1 1 x D): the visual context phi_t (mode policy)
   /ego/objects/<name>/pose (object_pose_node): where the objects are
   /ego/head/pose (camera_vio_node): the VIO camera pose of each frame, which the fail-safe
-      checks the simulated head camera against and places a reset on
+      checks the simulated head camera against
   /take/info (std_msgs/String, transient-local): the objects' shapes
 Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
   /ego/pose/joint_states (sensor_msgs/JointState: hinge angles, rad; velocities, rad/s)
@@ -41,6 +41,7 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
+from ego_pose_ros.geometry import object_yaw
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.ros import convert, qos
@@ -207,7 +208,7 @@ class PhysicsPolicyNode(PipelineNode):
             if obj.name in self.estimates:
                 pos, quat = self.estimates[obj.name]
                 out.append(dataclasses.replace(obj, position=np.asarray(pos, float).copy(),
-                                               yaw=float(2 * np.arctan2(quat[3], quat[0]))))
+                                               yaw=float(object_yaw(quat))))
         return out
 
     def step(self, stamp: int, q_bar: np.ndarray, joint_vel: np.ndarray, phi,
