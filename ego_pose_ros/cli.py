@@ -213,7 +213,8 @@ def _train_policy(args: argparse.Namespace) -> int:
         command = "ego_pose " + " ".join(sys.argv[1:]) if sys.argv[1:] else "train-policy"
         summary = train_policy(refs, args.out, config, resume=args.resume, meta={
             "command": command, "data": str(args.data), "train_takes": len(refs),
-            "kinematic_checkpoint": str(args.kinematic or "shipped")})
+            "kinematic_checkpoint": str(args.kinematic or "shipped")},
+            init_from=args.init_from)
     except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -228,7 +229,8 @@ def _evaluate_policy(args: argparse.Namespace) -> int:
 
     try:
         result = evaluate_policy(args.data, args.policy, args.split, args.kinematic,
-                                 progress=not args.json, takes=args.takes)
+                                 progress=not args.json, takes=args.takes,
+                                 targets=args.targets)
     except (ValueError, RecordingError, CheckpointError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -308,7 +310,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         result = evaluate_benchmark(args.data, args.out, config, args.policy, args.egopose,
                                     args.kinematic, command=command,
                                     log=(lambda *_: None) if args.quiet else print,
-                                    cross_subject=args.cross_subject, rfc=args.rfc)
+                                    cross_subject=args.cross_subject, rfc=args.rfc,
+                                    imitation=args.imitation)
     except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -442,6 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="overrides the config's variant (default ours)")
     p.add_argument("--config", help="YAML of PPOConfig fields (see config/train_policy.yaml)")
     p.add_argument("--resume", action="store_true", help="continue from --out")
+    p.add_argument("--init-from", help="start a new run from this checkpoint's networks (same "
+                                       "variant; e.g. the imitation run's, "
+                                       "config/train_policy_imitation.yaml)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_policy)
 
@@ -454,6 +460,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "and torque per action, beside PD tracking of the same targets.")
     _policy_on_split(p, "the shipped one", "test")
     p.add_argument("--takes", type=int, help="only the first K takes of the split")
+    p.add_argument("--targets", choices=("kinematic", "truth"), default="kinematic",
+                   help="what the policy tracks: the regressor's VIO-placed poses among the "
+                        "estimated objects (default, the method online), or the ground truth "
+                        "among the true objects (an imitation policy's test)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_evaluate_policy)
 
@@ -494,6 +504,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--egopose", help="the EgoPose policy (default: the shipped one)")
     p.add_argument("--rfc", help="an ours_rfc policy (residual root forces), run as one more "
                                  "method")
+    p.add_argument("--imitation", help="a policy trained on true targets "
+                                       "(config/train_policy_imitation.yaml), run on the truth: "
+                                       "the ground_truth_policy row")
     p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
     p.add_argument("--finetune-config", help="YAML of FinetuneConfig fields")
     p.add_argument("--finetune-minutes", type=float,

@@ -21,6 +21,12 @@ def from_yaml(cls, path: str | Path):
     defaults = cls()
     for key, value in raw.items():
         default = getattr(defaults, key)
+        if default is None:  # an optional setting: None or a number
+            if value is not None and (isinstance(value, bool)
+                                      or not isinstance(value, (int, float))):
+                raise ValueError(f"{path}: {key} must be a number or null, found {value!r}")
+            out[key] = None if value is None else float(value)
+            continue
         if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if isinstance(default, tuple) and isinstance(value, list):

@@ -28,9 +28,10 @@ def test_physics_and_stages_report(tmp_path):
     assert "150hz_servo" in text
 
 
-def test_training_rates(tmp_path):
-    """The training part with the shipped PPO settings, both updates in every iteration."""
-    out = B.training(tmp_path, iterations=2)
+def test_training_rates(tmp_path, sample_data, sample_refs):
+    """The training part with the shipped PPO settings, both updates in every iteration (on
+    the session's copy of the samples, its flow and references already cached)."""
+    out = B.training(tmp_path, iterations=2, samples_per_iter=1024, data=sample_data)
     for workers in (1, 2):
         assert out[f"ppo_{workers}_worker_rollout_samples_per_s"] > \
             out[f"ppo_{workers}_worker_samples_per_s"] > 0

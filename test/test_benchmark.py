@@ -12,7 +12,7 @@ import pytest
 from ego_pose_ros.dynamics.finetune import FinetuneConfig
 from ego_pose_ros.evaluation import benchmark as B
 
-TINY = FinetuneConfig(workers=1, samples_per_iter=256, iterations=1, epochs=1, minibatch=128,
+TINY = FinetuneConfig(workers=0, samples_per_iter=256, iterations=1, epochs=1, minibatch=128,
                       value_warmup_iters=0)
 
 
@@ -21,15 +21,16 @@ def evaluated(sample_data, sample_refs, tmp_path_factory):
     from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
 
     rfc = tmp_path_factory.mktemp("rfc") / "rfc.pt"  # one more method: residual root forces
-    train_policy(sample_refs, rfc, PPOConfig(variant="ours_rfc", workers=1, samples_per_iter=256,
+    train_policy(sample_refs, rfc, PPOConfig(variant="ours_rfc", workers=0, samples_per_iter=256,
                                              iterations=1, epochs=1, minibatch=128,
                                              value_warmup_iters=0, horizon=10,
                                              hidden=(32, 32)), log=lambda *_: None)
     out = tmp_path_factory.mktemp("bench") / "out"
     config = B.BenchmarkConfig(split="all", actions=("sit", "push"), ablation_takes=1,
-                               finetune=TINY)
+                               finetune=TINY, media_stride=6)
+    # the same checkpoint stands in for an imitation policy: the row's plumbing
     return out, B.evaluate_benchmark(sample_data, out, config, command="test",
-                                     log=lambda *_: None, rfc=rfc)
+                                     log=lambda *_: None, rfc=rfc, imitation=rfc)
 
 
 def test_every_method_and_table_has_its_numbers(evaluated):
@@ -53,6 +54,9 @@ def test_every_method_and_table_has_its_numbers(evaluated):
     # PD tracking of the truth itself: its falls are what every other row reads against
     assert on_disk["ground_truth"]["overall"]["E_root"] >= 0.0
     assert on_disk["ground_truth"]["overall"]["failsafe_resets"] == 0.0  # no fail-safe there
+    # a controller with balance on the same truth, under its own fail-safe
+    assert on_disk["ground_truth_policy"]["overall"]["E_joint"] >= 0.0
+    assert on_disk["ground_truth_policy"]["overall"]["force_N"] >= 0.0
     # only the residual-force method gets help, and the tables say how much
     assert on_disk["ours_rfc"]["overall"]["force_N"] >= 0.0
     assert on_disk["ours"]["overall"]["force_N"] == 0.0

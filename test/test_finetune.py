@@ -20,7 +20,7 @@ SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
 @pytest.fixture(scope="module")
 def pretrained(sample_refs, tmp_path_factory):
     out = tmp_path_factory.mktemp("ft") / "base.pt"
-    cfg = PPOConfig(workers=1, samples_per_iter=256, iterations=1, epochs=1, minibatch=128,
+    cfg = PPOConfig(workers=0, samples_per_iter=256, iterations=1, epochs=1, minibatch=128,
                     value_warmup_iters=0, horizon=10, hidden=(32, 32))
     train_policy(sample_refs, out, cfg, log=lambda *_: None)
     return out

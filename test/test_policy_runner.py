@@ -28,7 +28,7 @@ def refs(sample_refs):
 @pytest.fixture(scope="module")
 def tiny_policy(sample_refs, tmp_path_factory):
     out = tmp_path_factory.mktemp("policy") / "tiny.pt"
-    cfg = PPOConfig(workers=1, samples_per_iter=256, iterations=2, epochs=1, minibatch=128,
+    cfg = PPOConfig(workers=0, samples_per_iter=256, iterations=2, epochs=1, minibatch=128,
                     value_warmup_iters=1, horizon=10, hidden=(32, 32))
     train_policy(sample_refs, out, cfg, log=lambda *_: None)
     return out
@@ -145,13 +145,29 @@ def test_evaluate_policy_cli_json(sample_data, tiny_policy):
     for method in out.values():
         assert set(method) == {"sit", "push", "avoid", "overall"}
         for row in method.values():
-            assert set(row) == {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe",
-                                "fall_resets", "failsafe_resets", "force_N", "torque_Nm"}
-            assert all(np.isfinite(v) for v in row.values())
+            assert set(row) == {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "success",
+                                "foot_skate_mm", "penetration_mm", "fall_resets",
+                                "failsafe_resets", "force_N", "torque_Nm"}
+            assert all(np.isfinite(v) for v in row.values())  # sit, push, avoid: a success
+            assert 0.0 <= row["success"] <= 1.0
     bad = subprocess.run([str(exe), "evaluate-policy", "--data", str(sample_data), "--policy",
                           str(sample_data / "manifest.json")], capture_output=True, text=True,
                          timeout=120)
     assert bad.returncode == 2 and "not a readable torch checkpoint" in bad.stderr
+
+
+def test_an_imitation_policy_is_scored_tracking_the_truth(sample_data, tiny_policy):
+    from ego_pose_ros.dynamics.evaluate import evaluate_policy, format_table
+
+    online = evaluate_policy(sample_data, tiny_policy, "all", takes=1)
+    truth = evaluate_policy(sample_data, tiny_policy, "all", takes=1, targets="truth")
+    assert (online["targets"], truth["targets"]) == ("kinematic", "truth")
+    # PD tracking of the truth follows the true joints far better than of the regressor's
+    pd_truth, pd_online = truth["zero_residual"]["overall"], online["zero_residual"]["overall"]
+    assert pd_truth["E_joint"] < 0.8 * pd_online["E_joint"]
+    assert "truth targets" in format_table(truth)
+    with pytest.raises(ValueError, match="targets must be one of"):
+        evaluate_policy(sample_data, tiny_policy, "all", takes=1, targets="vio")
 
 
 def test_the_failsafe_sweep_measures_each_setting(sample_data, sample_refs):
@@ -173,7 +189,7 @@ def test_the_failsafe_sweep_measures_each_setting(sample_data, sample_refs):
 def test_a_residual_force_policy_trains_runs_and_reports_its_help(sample_refs, refs, layout,
                                                                    tmp_path):
     out = tmp_path / "rfc.pt"
-    cfg = PPOConfig(variant="ours_rfc", workers=1, samples_per_iter=256, iterations=2,
+    cfg = PPOConfig(variant="ours_rfc", workers=0, samples_per_iter=256, iterations=2,
                     epochs=1, minibatch=128, value_warmup_iters=1, horizon=10, hidden=(32, 32))
     history = train_policy(sample_refs, out, cfg, log=lambda *_: None)["history"]
     assert "r_rfc" in history[-1] and sum(history[-1]["ends"].values()) > 0

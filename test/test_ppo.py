@@ -206,3 +206,32 @@ def test_a_worker_returns_each_environment_s_steps_contiguously(sample_refs):
     assert buf["episodes"] and all(length <= 8 for _, length, _, _ in buf["episodes"])
     assert {e[3] for e in buf["episodes"]} <= {"window_end", "fall", "failsafe", "lost"}
     assert np.all(buf["term"] <= buf["end"])
+
+
+def test_an_in_process_rollout_thread_collects_what_a_worker_process_does(sample_refs):
+    import functools
+
+    from ego_pose_ros.dynamics.ppo import WorkerPool, _numpy_weights, imitation_env
+
+    cfg = PPOConfig(variant="ours_rfc", hidden=(16, 16), wrench_log_std=-0.7)
+    make_env = functools.partial(imitation_env, [str(sample_refs[0])], cfg.variant,
+                                 cfg.env_config().to_dict(), "truth")
+    probe = make_env()
+    A = probe.action_space.shape[0]
+    log_std = cfg.log_stds(A, probe.layout.num_joints)
+    assert log_std[0] == -2.3 and log_std[-1] == -0.7 and len(log_std) == A
+    torch.manual_seed(0)
+    weights = _numpy_weights(pol.PolicyNet(probe.obs_layout.dim, A, (16, 16)))
+    mean, var = np.zeros(probe.obs_layout.dim), np.ones(probe.obs_layout.dim)
+    batches = {}
+    for workers in (0, 1):
+        pool = WorkerPool(make_env, workers, seed=3, envs_per_worker=2)
+        try:
+            batches[workers] = pool.collect(weights, mean, var, 5.0, log_std, 64)[0]
+        finally:
+            pool.close()
+    for key in ("obs", "act", "rew", "end"):
+        np.testing.assert_allclose(batches[0][key], batches[1][key], rtol=1e-5, atol=1e-6)
+    # the force shares explore at their own scale, the hinges at theirs
+    spread = batches[0]["act"].std(axis=0)
+    assert spread[-6:].min() > 2.5 * spread[:-6].max()  # std 0.50 against 0.10

@@ -23,14 +23,16 @@ from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
 from ego_pose_ros.humanoid.placement import kinematic_state
 from ego_pose_ros.dynamics.policy import PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
-from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
+from ego_pose_ros.evaluation.metrics import evaluate_motion
+from ego_pose_ros.geometry import object_yaw
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
 from ego_pose_ros.scene.objects import SceneObject
 
-TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "fall_resets",
-              "failsafe_resets", "force_N", "torque_Nm")
+TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "success", "foot_skate_mm",
+              "penetration_mm", "fall_resets", "failsafe_resets", "force_N", "torque_Nm")
+TARGETS = ("kinematic", "truth")
 
 
 def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,
@@ -46,7 +48,7 @@ def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np
         for name, (p, q) in estimator.object_poses(image, K, cam_position[t],
                                                    cam_quat[t]).items():
             pos, quat = tracker.update(name, p, q)
-            current[name] = np.r_[pos, 2 * np.arctan2(quat[3], quat[0])]
+            current[name] = np.r_[pos, object_yaw(quat)]
         for name, v in current.items():
             out[name][t] = v
     return out
@@ -117,8 +119,18 @@ def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.n
 
 def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
                     split: str = "test", kinematic: str | Path | None = None,
-                    progress: bool = False, takes: int | None = None) -> dict:
+                    progress: bool = False, takes: int | None = None,
+                    targets: str = "kinematic") -> dict:
+    """The policy and PD tracking of the same targets over a split: as it runs online
+    (``targets="kinematic"``: the regressor's VIO-placed poses, the marker estimator's
+    objects), or tracking the ground truth among the objects where they truly are
+    (``"truth"``: what an imitation policy is scored on)."""
     from tqdm import tqdm
+
+    from ego_pose_ros.evaluation.rows import aggregate_rows, method_row
+
+    if targets not in TARGETS:
+        raise ValueError(f"targets must be one of {TARGETS}, found {targets!r}")
 
     data_dir = Path(data_dir)
     model = load_model()
@@ -135,18 +147,23 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
     per_take = []
     for path, ref_path in tqdm(list(zip(paths, refs)), unit="take", disable=not progress):
         ref = TakeReference.load(ref_path)
-        estimates = object_estimates(path, layout, data_dir / "cache" / "objects")
+        if targets == "truth":
+            ref, estimates = ref.with_true_targets(layout), ref.true_object_tracks()
+        else:
+            estimates = object_estimates(path, layout, data_dir / "cache" / "objects")
+        objects = [SceneObject.from_description(d) for d in ref.objects]
         entry = {"id": ref.take_id, "action": ref.action}
         for name, runner in runners.items():
-            qpos, falls, resets = run_take(runner, ref, estimates)
-            m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
-            m["fall_resets"], m["failsafe_resets"] = float(falls), float(resets)
-            m["force_N"], m["torque_Nm"] = runner.mean_force_N, runner.mean_torque_Nm
-            row = {k: m[k] for k in TABLE_KEYS}
+            boxes: dict = {}
+            qpos, falls, resets = run_take(runner, ref, estimates, object_positions=boxes)
+            full = method_row(model, layout, qpos, ref, objects, boxes, falls, resets, runner)
+            row = {k: full[k] for k in TABLE_KEYS}
             rows[name].append((ref.action, row))
             entry[name] = row
         per_take.append(entry)
-    return {**{k: aggregate(v) for k, v in rows.items()}, "split": split, "takes": per_take,
+    return {**{k: {a: {key: r[key] for key in (*TABLE_KEYS, "takes")} for a, r in
+                   aggregate_rows(v).items()} for k, v in rows.items()},
+            "split": split, "targets": targets, "takes": per_take,
             "policy_checkpoint": str(policy or "shipped")}
 
 
@@ -157,15 +174,16 @@ def summary_json(result: dict) -> dict:
 
 
 def format_table(result: dict) -> str:
-    lines = [f"split {result['split']}: {result['policy']['overall']['takes']} takes "
-             f"(fall_resets: mean per take)",
-             f"{'action':8s} {'method':14s} " + " ".join(f"{k:>11s}" for k in TABLE_KEYS)]
+    lines = [f"split {result['split']}: {result['policy']['overall']['takes']} takes, "
+             f"{result.get('targets', 'kinematic')} targets (resets: mean per take; success: "
+             f"share of the takes with an interaction)",
+             f"{'action':8s} {'method':14s} " + " ".join(f"{k:>15s}" for k in TABLE_KEYS)]
     actions = [a for a in ("sit", "push", "avoid", "walk", "overall") if a in result["policy"]]
     for action in actions:
         for name in ("policy", "zero_residual"):
             row = result[name][action]
-            lines.append(f"{action:8s} {name:14s} " + " ".join(f"{row[k]:11.3f}"
-                                                               for k in TABLE_KEYS))
+            lines.append(f"{action:8s} {name:14s} " + " ".join(
+                f"{'-':>15s}" if row[k] is None else f"{row[k]:15.3f}" for k in TABLE_KEYS))
     return "\n".join(lines)
 
 

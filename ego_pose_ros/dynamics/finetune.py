@@ -107,6 +107,7 @@ class FinetuneConfig:
         return PPOConfig(**{k: getattr(self, k) for k in own}, variant=pretrained["variant"],
                          hidden=tuple(pretrained["hidden"]),
                          log_std=float(pretrained["log_std"]),
+                         wrench_log_std=pretrained.get("config", {}).get("wrench_log_std"),
                          obs_clip=float(pretrained.get("obs_clip", 5.0)))
 
 
@@ -330,16 +331,19 @@ def finetune_env(target_path: str, pretrained_path: str, config: dict) -> Finetu
 
 def finetune(bag: str | Path, policy: str | Path | None, out: str | Path,
              config: FinetuneConfig = FinetuneConfig(), kinematic: str | Path | None = None,
-             log=print) -> dict:
+             log=print, target: RecordingTarget | None = None) -> dict:
     """Fine-tune ``policy`` (default: the shipped one) on the recording ``bag``; write
-    ``out`` (a policy checkpoint ``ego_pose run --policy`` takes)."""
+    ``out`` (a policy checkpoint ``ego_pose run --policy`` takes). ``target``: the
+    recording's :func:`build_target`, where the caller already has it (the benchmark's
+    ablation tunes one take several times)."""
     policy = Path(policy or pol.DEFAULT_CHECKPOINT)
     pretrained = pol.load(policy)
     if pretrained["variant"] not in act.RESIDUAL_VARIANTS:
         raise ValueError(f"{policy}: fine-tuning needs a residual policy "
                          f"({', '.join(act.RESIDUAL_VARIANTS)}), found "
                          f"{pretrained['variant']!r}")
-    target = build_target(bag, kinematic)
+    if target is None:
+        target = build_target(bag, kinematic)
     with tempfile.TemporaryDirectory() as tmp:
         target_path = Path(tmp) / "target.npz"
         target.save(target_path)

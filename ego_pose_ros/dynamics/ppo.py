@@ -24,6 +24,7 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
@@ -40,6 +41,8 @@ from ego_pose_ros.dynamics.failsafe import FailSafe
 from ego_pose_ros.dynamics.reference import TakeReference
 from ego_pose_ros.dynamics.reward import TERMS
 
+TARGETS = ("kinematic", "truth")  # what a training run tracks (PPOConfig.targets)
+
 
 @dataclass(frozen=True)
 class PPOConfig:
@@ -50,7 +53,7 @@ class PPOConfig:
     seed: int = 0
     """Seeds torch, the workers' environments and their action noise."""
     workers: int = 2
-    """Rollout processes."""
+    """Rollout processes (0: one rollout thread in this process, for tiny runs)."""
     envs_per_worker: int = 8
     """Environments each worker steps together, their observations and rewards computed in
     one numpy pass (EgoPoseVectorEnv): 1 steps one environment at a time, as before this
@@ -73,7 +76,15 @@ class PPOConfig:
     value_lr: float = 3e-4
     max_grad_norm: float = 1.0
     log_std: float = -2.3
-    """Fixed log standard deviation of every action dimension (std 0.10 rad)."""
+    """Fixed log standard deviation of every hinge's action (std 0.10 rad)."""
+    wrench_log_std: float | None = None
+    """ours_rfc: fixed log standard deviation of the six root force and torque shares (None:
+    ``log_std``). At -2.3 the exploration is 10 N and 5 N m, too little to find that the
+    force helps (the first ours_rfc segment used 5 N of its 100)."""
+    targets: str = "kinematic"
+    """What the policy tracks in training: ``kinematic`` (the regressor's VIO-placed poses,
+    the method) or ``truth`` (the ground truth: an imitation run, which says whether the
+    controller can perform the motion at all, and a start for the kinematic run)."""
     hidden: tuple = (300, 200)
     """Hidden widths of both MLPs."""
     obs_clip: float = 5.0
@@ -112,12 +123,21 @@ class PPOConfig:
         from ego_pose_ros.dataset.reader import check_split_key
 
         check_split_key(self.split_key)
+        if self.targets not in TARGETS:
+            raise ValueError(f"targets must be one of {TARGETS}, found {self.targets!r}")
         if self.envs_per_worker < 1:
             raise ValueError(f"envs_per_worker must be >= 1, found {self.envs_per_worker}")
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "PPOConfig":
         return from_yaml(cls, path)
+
+    def log_stds(self, action_dim: int, num_joints: int) -> np.ndarray:
+        """(action_dim,) the fixed log standard deviation of each action value."""
+        out = np.full(action_dim, float(self.log_std))
+        if self.wrench_log_std is not None:
+            out[num_joints:] = float(self.wrench_log_std)
+        return out
 
     def env_config(self) -> EnvConfig:
         return EnvConfig(horizon=self.horizon, max_root_error_m=self.max_root_error_m,
@@ -159,14 +179,18 @@ class RunningStats:
 
 
 # -- rollout workers -------------------------------------------------------------------------
-def imitation_env(ref_paths: list[str], variant: str, env_cfg: dict) -> EgoPoseEnv:
-    """The training environment over the given take references (built in each worker)."""
+def imitation_env(ref_paths: list[str], variant: str, env_cfg: dict,
+                  targets: str = "kinematic") -> EgoPoseEnv:
+    """The training environment over the given take references (built in each worker),
+    tracking their kinematic targets or (``targets="truth"``) their ground truth."""
     from ego_pose_ros.humanoid.layout import JointLayout
     from ego_pose_ros.humanoid.model import load_model
 
     layout = JointLayout.from_model(load_model())
-    return EgoPoseEnv([TakeReference.load(Path(p)) for p in ref_paths], layout, variant,
-                      EnvConfig.from_dict(env_cfg))
+    refs = [TakeReference.load(Path(p)) for p in ref_paths]
+    if targets == "truth":
+        refs = [r.with_true_targets(layout) for r in refs]
+    return EgoPoseEnv(refs, layout, variant, EnvConfig.from_dict(env_cfg))
 
 
 def vectorised(env, num_envs: int):
@@ -207,13 +231,16 @@ def _step_values(info: dict, done: np.ndarray, names) -> tuple[np.ndarray, np.nd
     return terms, reason
 
 
-def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
+def _worker(conn, make_env, seed: int, envs_per_worker: int = 1,
+            own_process: bool = True) -> None:
     from threadpoolctl import threadpool_limits
 
-    # one thread each for torch and numpy's BLAS: the workers already fill the cores, and the
-    # batched policy products on BLAS threads beside another worker halved the rollout rate
-    torch.set_num_threads(1)
-    threadpool_limits(1)
+    if own_process:
+        # one thread each for torch and numpy's BLAS: the workers already fill the cores, and
+        # the batched policy products on BLAS threads beside another worker halved the rollout
+        # rate
+        torch.set_num_threads(1)
+        threadpool_limits(1)
     env = make_env()
     names = env.reward_term_names
     # an environment whose reward depends on the policy's mean (fine-tuning's action term)
@@ -244,7 +271,7 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
             mu = mlp(norm(obs)).astype(float)
             if observe is not None:
                 observe(mu[0])
-            a = mu + np.exp(log_std) * rng.standard_normal((K, A))
+            a = mu + np.exp(np.asarray(log_std, float)) * rng.standard_normal((K, A))
             nobs, r, term, trunc, info = venv.step(a)
             done = term | trunc
             buf["obs"][k], buf["act"][k], buf["rew"][k] = obs, a, r
@@ -269,11 +296,20 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1) -> None:
 
 class WorkerPool:
     """``make_env``: a picklable callable (a module-level function or a partial of one) that
-    builds a worker's environment."""
+    builds a worker's environment. ``workers`` 0: one rollout thread in this process (the
+    same samples as one worker process, without the seconds a process takes to start: tiny
+    runs, such as the tests' fine-tunings)."""
 
     def __init__(self, make_env, workers: int, seed: int, envs_per_worker: int = 1):
         ctx = mp.get_context("spawn")
         self.conns, self.procs = [], []
+        if workers == 0:
+            parent, child = ctx.Pipe()
+            t = threading.Thread(target=_worker, args=(child, make_env, seed * 1000,
+                                                       envs_per_worker, False), daemon=True)
+            t.start()
+            self.conns.append(parent)
+            self.procs.append(t)
         for w in range(workers):
             parent, child = ctx.Pipe()
             p = ctx.Process(target=_worker,
@@ -297,7 +333,7 @@ class WorkerPool:
                 pass
         for p in self.procs:
             p.join(timeout=5)
-            if p.is_alive():
+            if p.is_alive() and isinstance(p, mp.process.BaseProcess):
                 p.kill()
 
 
@@ -340,12 +376,12 @@ def _value_update(value_net, opt_v, obs, ret, minibatches, max_grad_norm: float)
     return total
 
 
-def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv_var: float,
+def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv_var,
                    cfg: PPOConfig) -> tuple[float, float]:
     """One iteration's clipped-surrogate steps; the sums of their losses and clip fractions."""
     loss_sum, clip_frac = 0.0, 0.0
     for idx in minibatches:
-        logp = -0.5 * inv_var * ((act[idx] - policy_net(obs[idx])) ** 2).sum(1)
+        logp = -0.5 * (inv_var * (act[idx] - policy_net(obs[idx])) ** 2).sum(1)
         ratio = torch.exp(logp - old_logp[idx])
         surr = torch.min(ratio * adv[idx], ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv[idx])
         pi_loss = -surr.mean()
@@ -359,16 +395,30 @@ def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv
 
 
 def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
-                 log=print, meta: dict | None = None) -> dict:
+                 log=print, meta: dict | None = None,
+                 init_from: str | Path | None = None) -> dict:
     """Imitation training (stage 2) over the take references ``ref_paths``. The EgoPose
-    baseline's action is centred on the mean true pose of these takes (its a_ref)."""
+    baseline's action is centred on the mean true pose of these takes (its a_ref).
+    ``init_from``: a checkpoint of the same variant and state whose networks and observation
+    statistics a new run starts from (the kinematic run after an imitation run)."""
     env_config = cfg.env_config()
     if cfg.variant == "egopose":
         env_config = dataclasses.replace(env_config, action_ref=tuple(
             float(v) for v in mean_joint_angles(ref_paths)))
     make_env = functools.partial(imitation_env, [str(r) for r in ref_paths], cfg.variant,
-                                 env_config.to_dict())
-    return train_ppo(make_env, out, cfg, _plain(env_config.to_dict()), resume, log, meta)
+                                 env_config.to_dict(), cfg.targets)
+    start_from = None
+    if init_from is not None:
+        from ego_pose_ros.humanoid.layout import JointLayout
+        from ego_pose_ros.humanoid.model import load_model
+
+        start_from = pol.load(init_from, JointLayout.from_model(load_model()).joint_names)
+        if start_from["variant"] != cfg.variant:
+            raise ValueError(f"{init_from}: a {start_from['variant']} checkpoint cannot start "
+                             f"a {cfg.variant} run")
+        meta = {**(meta or {}), "init_from": str(init_from)}
+    return train_ppo(make_env, out, cfg, _plain(env_config.to_dict()), resume, log, meta,
+                     start_from)
 
 
 def mean_joint_angles(ref_paths: list[Path]) -> np.ndarray:
@@ -400,6 +450,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     probe = make_env()
     layout = probe.layout
     obs_layout, D, A = probe.obs_layout, probe.obs_layout.dim, probe.action_space.shape[0]
+    log_std = cfg.log_stds(A, layout.num_joints)
     policy_net = pol.PolicyNet(D, A, tuple(cfg.hidden))
     value_net = pol.ValueNet(D, tuple(cfg.hidden))
     opt_pi = torch.optim.Adam(policy_net.parameters(), lr=cfg.policy_lr)
@@ -455,7 +506,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
         while it < cfg.iterations and elapsed() < cfg.max_minutes * 60:
             t_iter = time.perf_counter()
             batches = pool.collect(_numpy_weights(policy_net), stats.mean, stats.var,
-                                   cfg.obs_clip, cfg.log_std, cfg.samples_per_iter)
+                                   cfg.obs_clip, log_std, cfg.samples_per_iter)
             t_collect = time.perf_counter() - t_iter
             norm = pol.Normaliser(stats.mean, stats.var, cfg.obs_clip)
             obs_raw = np.concatenate([b["obs"] for b in batches])
@@ -477,8 +528,8 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
             adv = torch.tensor(np.concatenate(adv), dtype=torch.float32)
             ret = torch.tensor(np.concatenate(ret), dtype=torch.float32)
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-            inv_var = float(np.exp(-2 * cfg.log_std))
-            old_logp = -0.5 * inv_var * ((act - old_mean) ** 2).sum(1)
+            inv_var = torch.tensor(np.exp(-2 * log_std), dtype=torch.float32)
+            old_logp = -0.5 * (inv_var * (act - old_mean) ** 2).sum(1)
             N = len(adv)
             train_pi = it >= cfg.value_warmup_iters
             # the same minibatches for both networks, drawn as the epochs would draw them

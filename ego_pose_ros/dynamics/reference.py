@@ -13,6 +13,7 @@ evaluation read small files instead of decoding images again.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import TakeData, read_take, take_paths
+from ego_pose_ros.geometry import heading, object_yaw
 from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
 
@@ -49,6 +51,19 @@ class TakeReference:
     @property
     def num_frames(self) -> int:
         return len(self.gt_qpos)
+
+    def true_object_tracks(self) -> dict[str, np.ndarray]:
+        """name -> (T, 4) each object's true position and yaw per frame, in the form of the
+        marker estimator's tracks (dynamics/evaluate.py)."""
+        return {n: np.c_[p, object_yaw(self.object_quat[n])]
+                for n, p in self.object_position.items()}
+
+    def with_true_targets(self, layout) -> "TakeReference":
+        """The same take with the ground truth as its kinematic targets: what PD tracking of
+        the truth (the benchmark's ground_truth row) and imitation training (``targets:
+        truth``) follow. The visual context and VIO stay those of the recording."""
+        return dataclasses.replace(self, kin_qpos=self.gt_qpos.copy(),
+                                   kin_joint_vel=layout.joint_velocities(self.gt_qvel).copy())
 
     def save(self, path: Path) -> None:
         arrays = {k: getattr(self, k) for k in ("gt_qpos", "gt_qvel", "gt_local_quat", "gt_ee",
@@ -96,9 +111,7 @@ def local_body_quats(model: mujoco.MjModel, layout: JointLayout, xquat: np.ndarr
 
 def root_relative(points: np.ndarray, root_pos: np.ndarray, root_quat: np.ndarray) -> np.ndarray:
     """(..., P, 3) world points -> relative to the root, in the root's heading frame."""
-    q = np.asarray(root_quat, float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    yaw = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))  # heading of the x axis
+    yaw = heading(root_quat)
     c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
     d = points - root_pos[..., None, :]
     out = np.empty(d.shape)

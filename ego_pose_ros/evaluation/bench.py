@@ -245,13 +245,18 @@ def graph(tmp: Path, fast_runs: int = 3) -> dict:
             "live_frames": f"{live['frames_out']}/{live['frames_in']}"}
 
 
-def training(tmp: Path, iterations: int = 4) -> dict:
+def training(tmp: Path, iterations: int = 4, samples_per_iter: int | None = None,
+             data: Path | None = None) -> dict:
+    """PPO and regressor training rates; ``samples_per_iter``: instead of the shipped
+    config's (the tests' smaller iterations); ``data``: a copy of the samples to train on
+    whose caches may already be filled (default: a new copy in ``tmp``)."""
     from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
     from ego_pose_ros.dynamics.reference import reference_paths
     from ego_pose_ros.kinematic.train import TrainConfig, train
 
-    data = tmp / "samples"
-    shutil.copytree(samples_dir(), data)
+    if data is None:
+        data = tmp / "samples"
+        shutil.copytree(samples_dir(), data)
     refs = reference_paths(data, None)
     out = {}
     # the shipped policy's own settings (epochs, minibatch, the value and policy updates side
@@ -260,7 +265,8 @@ def training(tmp: Path, iterations: int = 4) -> dict:
     shipped = PPOConfig.from_yaml(shipped_config("train_policy.yaml"))
     for workers in (1, 2):
         cfg = replace(shipped, workers=workers, iterations=iterations, checkpoint_every=1000,
-                      max_minutes=60.0, value_warmup_iters=0)
+                      max_minutes=60.0, value_warmup_iters=0,
+                      samples_per_iter=samples_per_iter or shipped.samples_per_iter)
         hist = train_policy(refs, tmp / f"ppo{workers}.pt", cfg, log=lambda *_: None)["history"]
         later = hist[1:]  # the first iteration includes starting the workers
         out[f"ppo_{workers}_worker_rollout_samples_per_s"] = round(float(np.median(

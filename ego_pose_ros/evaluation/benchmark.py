@@ -39,8 +39,8 @@ from ego_pose_ros.dynamics.failsafe import OFF
 from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
 from ego_pose_ros.evaluation.bench import machine
-from ego_pose_ros.evaluation.interaction import interaction_success
-from ego_pose_ros.evaluation.metrics import evaluate_motion
+from ego_pose_ros.evaluation.rows import (EXTRA_KEYS, MAIN_KEYS, ROW_KEYS, aggregate_rows,
+                                          method_row)
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.scene.objects import SceneObject
@@ -50,13 +50,12 @@ EGOPOSE_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("policy_egopose.pt")
 # with a performable truth; every other row reads against it); poseReg: the seed's PoseReg,
 # its root integrated from frame 0; poseReg_vio: the same poses placed on VIO every frame
 # (the strongest kinematic estimate here, and the targets the policies follow)
-# ours_rfc: ours with residual root forces, where a checkpoint is given (``rfc``)
-METHODS = ("ground_truth", "poseReg", "poseReg_vio", "egopose", "ours", "ours_rfc",
-           "ours_finetuned")
-MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
-EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets",
-              "failsafe_resets", "force_N", "torque_Nm")
-ROW_KEYS = MAIN_KEYS + EXTRA_KEYS
+# ours_rfc: ours with residual root forces, where a checkpoint is given (``rfc``);
+# ground_truth_policy: an imitation policy (trained on true targets) tracking the truth among
+# the true objects, where one is given (``imitation``): what a controller with balance does
+# with the same truth
+METHODS = ("ground_truth", "ground_truth_policy", "poseReg", "poseReg_vio", "egopose", "ours",
+           "ours_rfc", "ours_finetuned")
 ACTIONS = ("sit", "push", "avoid", "walk")
 INTERACTIONS = ("sit", "push", "avoid")
 # name -> (fine-tuning reward terms, adaptive lambda); None: not fine-tuned
@@ -91,42 +90,16 @@ class BenchmarkConfig:
     finetune_enabled: bool = True
     media: bool = True
     """A side-by-side video and JPEG strip of each ablation take (OUT/media)."""
-
-
-def _row(model, layout, qpos, ref: TakeReference, objects, boxes, falls: int = 0,
-         resets: int = 0, runner: PolicyRunner | None = None) -> dict:
-    """One method's numbers on a take; ``runner``: the policy that simulated it (its mean
-    root force and torque per frame, zero but for ours_rfc)."""
-    m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
-    ok = interaction_success(ref.action, objects, qpos, ref.gt_qpos, boxes,
-                             ref.object_position)
-    return {**{k: float(m[k]) for k in ROW_KEYS if k in m},
-            "success": None if ok is None else float(ok), "fall_resets": float(falls),
-            "failsafe_resets": float(resets),
-            "force_N": runner.mean_force_N if runner is not None else 0.0,
-            "torque_Nm": runner.mean_torque_Nm if runner is not None else 0.0}
-
-
-def aggregate_rows(rows: list[tuple[str, dict]]) -> dict:
-    """Mean per action and overall; ``success`` over the takes that have one (else None)."""
-    groups: dict[str, list[dict]] = {}
-    for action, row in rows:
-        groups.setdefault(action, []).append(row)
-        groups.setdefault("overall", []).append(row)
-    out = {}
-    for action, group in groups.items():
-        agg = {}
-        for k in ROW_KEYS:
-            vals = [r[k] for r in group if r.get(k) is not None]
-            agg[k] = float(np.mean(vals)) if vals else None
-        out[action] = agg | {"takes": len(group)}
-    return out
+    media_stride: int = 1
+    """Every n-th frame in the media (the software renderer's 16 ms per panel and frame is
+    most of a small run's time)."""
 
 
 class Harness:
     def __init__(self, data_dir: Path, out: Path, config: BenchmarkConfig,
                  policy: str | Path | None, egopose: str | Path | None,
-                 kinematic: str | Path | None, log=print, rfc: str | Path | None = None):
+                 kinematic: str | Path | None, log=print, rfc: str | Path | None = None,
+                 imitation: str | Path | None = None):
         self.data_dir, self.out, self.config, self.log = Path(data_dir), Path(out), config, log
         self.model = load_model()
         self.layout = JointLayout.from_model(self.model)
@@ -143,6 +116,11 @@ class Harness:
             if self.runners["ours_rfc"].variant != "ours_rfc":
                 raise ValueError(f"{rfc}: expected an ours_rfc checkpoint, found "
                                  f"{self.runners['ours_rfc'].variant}")
+        self._targets: dict[str, ft.RecordingTarget] = {}  # the take being fine-tuned
+        self.imitation = (PolicyRunner.from_checkpoint(imitation, self.layout) if imitation
+                          else None)
+        if self.imitation is not None and self.imitation.mean is None:
+            raise ValueError(f"{imitation}: expected a trained policy checkpoint")
         # PD tracking of the truth with no fail-safe: its physical falls say how performable
         # the ground truth is (a fall puts it back on the truth of that frame)
         self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
@@ -157,7 +135,10 @@ class Harness:
         cfg = dataclasses.replace(self.config.finetune, terms=terms, adaptive_lambda=lam)
         target.parent.mkdir(parents=True, exist_ok=True)
         t0 = time.monotonic()
-        ft.finetune(path, self.policy, target, cfg, self.kinematic, log=lambda *_: None)
+        if path.name not in self._targets:  # one take's sensors, for each of its variants
+            self._targets = {path.name: ft.build_target(path, self.kinematic)}
+        ft.finetune(path, self.policy, target, cfg, self.kinematic, log=lambda *_: None,
+                    target=self._targets[path.name])
         self.log(f"  fine-tuned {path.name} ({variant}) in {time.monotonic() - t0:.0f} s")
         return target
 
@@ -171,14 +152,17 @@ class Harness:
         if cache.is_file() and poses.is_file():
             cached = json.loads(cache.read_text())
             if set(variants) <= set(cached.get("ablation", {})) and "ground_truth" in cached \
-                    and set(self.runners) <= set(cached):
+                    and set(self.runners) <= set(cached) and (
+                        self.imitation is None or "ground_truth_policy" in cached):
                 return cached
         ref = TakeReference.load(ref_path)
         objects = [SceneObject.from_description(d) for d in ref.objects]
         estimates = object_estimates(path, self.layout, self.data_dir / "cache" / "objects")
         seed = TakeReference.load(seed_ref_path) if seed_ref_path else ref
-        rows = {"poseReg": _row(self.model, self.layout, seed.kin_qpos, ref, objects, None),
-                "poseReg_vio": _row(self.model, self.layout, ref.kin_qpos, ref, objects, None)}
+        rows = {"poseReg": method_row(self.model, self.layout, seed.kin_qpos, ref, objects,
+                                      None),
+                "poseReg_vio": method_row(self.model, self.layout, ref.kin_qpos, ref, objects,
+                                          None)}
         trajectories = {"ground_truth": ref.gt_qpos, "poseReg": seed.kin_qpos,
                         "poseReg_vio": ref.kin_qpos}
 
@@ -186,19 +170,25 @@ class Harness:
             boxes: dict = {}
             qpos, falls, resets = run_take(runner, ref, estimates, object_positions=boxes)
             trajectories[name] = qpos
-            return _row(self.model, self.layout, qpos, ref, objects, boxes, falls, resets,
-                        runner)
+            return method_row(self.model, self.layout, qpos, ref, objects, boxes, falls,
+                              resets, runner)
 
         # the truth as the target: PD tracking alone
-        truth = dataclasses.replace(ref, kin_qpos=ref.gt_qpos,
-                                    kin_joint_vel=self.layout.joint_velocities(ref.gt_qvel))
-        true_tracks = {n: np.c_[p, 2 * np.arctan2(ref.object_quat[n][:, 3],
-                                                  ref.object_quat[n][:, 0])]
-                       for n, p in ref.object_position.items()}  # the objects where they are
+        truth = ref.with_true_targets(self.layout)
+        true_tracks = ref.true_object_tracks()  # the objects where they are
         boxes: dict = {}
         qpos, falls, _ = run_take(self.tracker, truth, true_tracks, object_positions=boxes)
         trajectories["ground_truth_pd"] = qpos
-        rows["ground_truth"] = _row(self.model, self.layout, qpos, ref, objects, boxes, falls)
+        rows["ground_truth"] = method_row(self.model, self.layout, qpos, ref, objects, boxes,
+                                          falls)
+        if self.imitation is not None:  # the truth as the target of a controller with balance
+            boxes = {}
+            qpos, falls, resets = run_take(self.imitation, truth, true_tracks,
+                                           object_positions=boxes)
+            trajectories["ground_truth_policy"] = qpos
+            rows["ground_truth_policy"] = method_row(self.model, self.layout, qpos, ref,
+                                                     objects, boxes, falls, resets,
+                                                     self.imitation)
 
         for name, runner in self.runners.items():
             rows[name] = simulate(runner, name)
@@ -233,7 +223,7 @@ class Harness:
         with np.load(poses) as z:
             qpos = {k: z[k] for k in ("ground_truth", *METHODS) if k in z.files}
         write_comparison(video, strip, [SceneObject.from_description(d) for d in ref.objects],
-                         qpos, self.layout.nq)
+                         qpos, self.layout.nq, stride=self.config.media_stride)
         return video, strip
 
 
@@ -242,10 +232,12 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                        policy: str | Path | None = None, egopose: str | Path | None = None,
                        kinematic: str | Path | None = None, command: str = "",
                        log=print, cross_subject: str | Path | None = None,
-                       rfc: str | Path | None = None) -> dict:
+                       rfc: str | Path | None = None,
+                       imitation: str | Path | None = None) -> dict:
     """``cross_subject``: the results.json of a cross-subject run (``split_key``
     "cross_subject_split", its own models), shown as this run's cross-subject table;
-    ``rfc``: an ours_rfc checkpoint, run as one more method."""
+    ``rfc``: an ours_rfc checkpoint, run as one more method; ``imitation``: a policy trained
+    on true targets, run on the truth (the ground_truth_policy row)."""
     data_dir, out = Path(data_dir), Path(out)
     cross_run = _cross_subject_run(cross_subject) if cross_subject else None
     out.mkdir(parents=True, exist_ok=True)
@@ -269,7 +261,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     by_name = {Path(r).name.split(".")[0]: r for r in refs}
     seed_by_name = {Path(r).name.split(".")[0]: r for r in seed_refs}
     refs = [by_name[p.name] for p in paths]
-    harness = Harness(data_dir, out, config, policy, egopose, kinematic, log, rfc)
+    harness = Harness(data_dir, out, config, policy, egopose, kinematic, log, rfc, imitation)
     per_action_seen: dict[str, int] = {}
     first_of_action: set[str] = set()
     entries = []
@@ -474,7 +466,9 @@ def format_results(result: dict) -> str:
              "and torque_Nm (the mean residual force and torque on the root per frame, "
              "ours_rfc's external help; zero for the others). Rows: "
              "ground_truth is PD tracking of the true poses (no policy, no fail-safe: its "
-             "fall_resets say how performable the truth is), poseReg the seed's "
+             "fall_resets say how performable the truth is), ground_truth_policy an imitation "
+             "policy (trained on true targets) tracking the truth under its fail-safe, "
+             "poseReg the seed's "
              "PoseReg (root integrated from the first frame), poseReg_vio the same poses "
              "placed on the VIO camera every frame (the targets the policies follow).", "",
              "## Held-out subjects (cross_subject_split)"

@@ -31,10 +31,11 @@ def _label(image: np.ndarray, text: str) -> np.ndarray:
 
 
 def render_methods(objects: list[SceneObject], qpos: dict[str, np.ndarray], nq: int,
-                   follow: str = "ground_truth") -> dict[str, np.ndarray]:
-    """Method name -> (T, H, W, 3) frames of its humanoid in the true scene. Every view
-    looks at where ``follow``'s pelvis is (so a drifting estimate is seen drifting), from a
-    fixed direction; the walls and ceiling are hidden."""
+                   follow: str = "ground_truth", stride: int = 1) -> dict[str, np.ndarray]:
+    """Method name -> (ceil(T / stride), H, W, 3) frames of its humanoid in the true scene,
+    every ``stride``-th frame. Every view looks at where ``follow``'s pelvis is (so a
+    drifting estimate is seen drifting), from a fixed direction; the walls and ceiling are
+    hidden."""
     model, _ = build_scene(objects)
     for g in range(model.ngeom):
         name = model.geom(g).name
@@ -50,7 +51,7 @@ def render_methods(objects: list[SceneObject], qpos: dict[str, np.ndarray], nq: 
     with mujoco.Renderer(model, height=h, width=w) as renderer:
         for name, q in qpos.items():
             frames = []
-            for t in range(len(q)):
+            for t in range(0, len(q), stride):
                 data.qpos[:] = model.qpos0
                 data.qpos[:nq] = q[t]
                 mujoco.mj_forward(model, data)
@@ -63,9 +64,11 @@ def render_methods(objects: list[SceneObject], qpos: dict[str, np.ndarray], nq: 
 
 def write_comparison(video: str | Path, strip: str | Path, objects: list[SceneObject],
                      qpos: dict[str, np.ndarray], nq: int, fps: float = 30.0,
-                     columns: int = 6) -> None:
-    """``qpos``: method name -> (T, nq), the first usually the ground truth."""
-    frames = render_methods(objects, qpos, nq)
+                     columns: int = 6, stride: int = 1) -> None:
+    """``qpos``: method name -> (T, nq), the first usually the ground truth; ``stride``:
+    every stride-th frame only, the video at fps / stride (the same duration)."""
+    frames = render_methods(objects, qpos, nq, stride=stride)
+    fps = fps / stride
     names = list(frames)
     T = min(len(f) for f in frames.values())
     video_frames = (np.concatenate([_label(frames[n][t], n) for n in names], axis=1)

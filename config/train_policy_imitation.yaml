@@ -1,0 +1,34 @@
+# ego_pose train-policy --config config/train_policy_imitation.yaml: the imitation run.
+# ours_rfc (dynamics/action.py) tracking the ground truth instead of the regressor's poses:
+# can this controller perform the motions at all, and a start for the kinematic run
+# (--init-from). A run continues with --resume.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+variant: ours_rfc
+targets: truth
+seed: 0
+workers: 2
+samples_per_iter: 16384
+iterations: 3000
+max_minutes: 60.0
+epochs: 5
+minibatch: 4096
+gamma: 0.95
+lam: 0.95
+clip: 0.2
+policy_lr: 0.0001
+value_lr: 0.0003
+max_grad_norm: 1.0
+log_std: -2.3
+wrench_log_std: -0.7
+hidden: [300, 200]
+obs_clip: 5.0
+value_warmup_iters: 3
+horizon: 90
+kinematic_init_fraction: 0.0
+root_target: true
+max_root_error_m: 0.5
+failsafe_tilt_deg: 20.0
+failsafe_head_m: 0.5
+checkpoint_every: 5
+threads: 1
+parallel_update: true

@@ -1,0 +1,52 @@
+"""One method's numbers on one take, and their means per action: the rows of every physics
+table (``ego_pose evaluate``'s results.json and RESULTS.md, ``ego_pose evaluate-policy``).
+
+MAIN_KEYS are the seed's four metrics; EXTRA_KEYS what a reader of a physics estimate also
+needs: the world-frame joint error, foot skating and penetration (physical plausibility),
+interaction success, the resets (falls and fail-safe apart) and the mean help the root got
+(force and torque per frame, zero but for residual root forces).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ego_pose_ros.dynamics.policy import PolicyRunner
+from ego_pose_ros.dynamics.reference import TakeReference
+from ego_pose_ros.evaluation.interaction import interaction_success
+from ego_pose_ros.evaluation.metrics import evaluate_motion
+
+MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
+EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets",
+              "failsafe_resets", "force_N", "torque_Nm")
+ROW_KEYS = MAIN_KEYS + EXTRA_KEYS
+
+
+def method_row(model, layout, qpos, ref: TakeReference, objects, boxes, falls: int = 0,
+               resets: int = 0, runner: PolicyRunner | None = None) -> dict:
+    """One method's numbers on a take; ``runner``: the policy that simulated it (its mean
+    root force and torque per frame, zero but for ours_rfc)."""
+    m = evaluate_motion(model, layout, qpos, ref.gt_qpos, 30.0)
+    ok = interaction_success(ref.action, objects, qpos, ref.gt_qpos, boxes,
+                             ref.object_position)
+    return {**{k: float(m[k]) for k in ROW_KEYS if k in m},
+            "success": None if ok is None else float(ok), "fall_resets": float(falls),
+            "failsafe_resets": float(resets),
+            "force_N": runner.mean_force_N if runner is not None else 0.0,
+            "torque_Nm": runner.mean_torque_Nm if runner is not None else 0.0}
+
+
+def aggregate_rows(rows: list[tuple[str, dict]]) -> dict:
+    """Mean per action and overall; ``success`` over the takes that have one (else None)."""
+    groups: dict[str, list[dict]] = {}
+    for action, row in rows:
+        groups.setdefault(action, []).append(row)
+        groups.setdefault("overall", []).append(row)
+    out = {}
+    for action, group in groups.items():
+        agg = {}
+        for k in ROW_KEYS:
+            vals = [r[k] for r in group if r.get(k) is not None]
+            agg[k] = float(np.mean(vals)) if vals else None
+        out[action] = agg | {"takes": len(group)}
+    return out
