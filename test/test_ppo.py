@@ -235,3 +235,24 @@ def test_an_in_process_rollout_thread_collects_what_a_worker_process_does(sample
     # the force shares explore at their own scale, the hinges at theirs
     spread = batches[0]["act"].std(axis=0)
     assert spread[-6:].min() > 2.5 * spread[:-6].max()  # std 0.50 against 0.10
+
+
+def test_a_run_starts_from_another_runs_networks(sample_refs, layout, tmp_path):
+    tiny = dict(workers=0, samples_per_iter=256, epochs=1, minibatch=128, value_warmup_iters=0,
+                horizon=10, hidden=(16, 16))
+    first = tmp_path / "imitation.pt"
+    train_policy(sample_refs[:1], first, PPOConfig(**tiny, iterations=1, targets="truth"),
+                 log=lambda *_: None)
+    second = tmp_path / "kinematic.pt"
+    train_policy(sample_refs[:1], second, PPOConfig(**tiny, iterations=0), log=lambda *_: None,
+                 init_from=first)
+    a, b = pol.load(first, layout.joint_names), pol.load(second, layout.joint_names)
+    for key, value in a["policy"].items():
+        assert torch.equal(value, b["policy"][key])
+    assert torch.equal(a["obs_mean"], b["obs_mean"]) and b["init_from"] == str(first)
+    assert a["config"]["targets"] == "truth" and b["config"]["targets"] == "kinematic"
+    with pytest.raises(ValueError, match="cannot start a egopose run"):
+        train_policy(sample_refs[:1], tmp_path / "x.pt",
+                     PPOConfig(**tiny, iterations=0, variant="egopose"), init_from=first)
+    with pytest.raises(ValueError, match="targets must be one of"):
+        PPOConfig(targets="vio")
