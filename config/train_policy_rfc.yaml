@@ -1,21 +1,25 @@
-# ego_pose train-policy --config config/train_policy_rfc.yaml  (ours with implicit residual
-# force control on the root: dynamics/action.py). A run continues with --resume.
+# ego_pose train-policy --config config/train_policy_rfc.yaml \
+#     --init-from ego_pose_ros/checkpoints/policy_ours_rfc_imitation.pt
+# (ours with implicit residual force control on the root: dynamics/action.py), started from
+# the imitation run's networks (config/train_policy_imitation.yaml). A run continues with
+# --resume.
 # Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
 variant: ours_rfc
 seed: 0
 workers: 2
 samples_per_iter: 16384
 iterations: 3000
-max_minutes: 60.0
+max_minutes: 35.0
 epochs: 5
 minibatch: 4096
 gamma: 0.95
 lam: 0.95
 clip: 0.2
-policy_lr: 0.00005
+policy_lr: 0.0001
 value_lr: 0.0003
 max_grad_norm: 1.0
 log_std: -2.3
+wrench_log_std: -0.7
 hidden: [300, 200]
 obs_clip: 5.0
 value_warmup_iters: 3
