@@ -22,7 +22,7 @@ from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
 from ego_pose_ros.humanoid.placement import kinematic_state
 from ego_pose_ros.dynamics.policy import PolicyRunner
-from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
+from ego_pose_ros.dynamics.reference import TARGETS, TakeReference, reference_paths
 from ego_pose_ros.evaluation.metrics import evaluate_motion
 from ego_pose_ros.geometry import object_yaw
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -32,7 +32,6 @@ from ego_pose_ros.scene.objects import SceneObject
 
 TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "success", "foot_skate_mm",
               "penetration_mm", "fall_resets", "failsafe_resets", "force_N", "torque_Nm")
-TARGETS = ("kinematic", "truth")
 
 
 def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,
@@ -156,13 +155,11 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
         for name, runner in runners.items():
             boxes: dict = {}
             qpos, falls, resets = run_take(runner, ref, estimates, object_positions=boxes)
-            full = method_row(model, layout, qpos, ref, objects, boxes, falls, resets, runner)
-            row = {k: full[k] for k in TABLE_KEYS}
+            row = method_row(model, layout, qpos, ref, objects, boxes, falls, resets, runner)
             rows[name].append((ref.action, row))
             entry[name] = row
         per_take.append(entry)
-    return {**{k: {a: {key: r[key] for key in (*TABLE_KEYS, "takes")} for a, r in
-                   aggregate_rows(v).items()} for k, v in rows.items()},
+    return {**{k: aggregate_rows(v) for k, v in rows.items()},
             "split": split, "targets": targets, "takes": per_take,
             "policy_checkpoint": str(policy or "shipped")}
 

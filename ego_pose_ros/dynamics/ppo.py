@@ -38,10 +38,8 @@ from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics.env import EgoPoseEnv, EgoPoseVectorEnv, EnvConfig
 from ego_pose_ros.dynamics.failsafe import FailSafe
-from ego_pose_ros.dynamics.reference import TakeReference
+from ego_pose_ros.dynamics.reference import TARGETS, TakeReference
 from ego_pose_ros.dynamics.reward import TERMS
-
-TARGETS = ("kinematic", "truth")  # what a training run tracks (PPOConfig.targets)
 
 
 @dataclass(frozen=True)
@@ -256,6 +254,7 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1,
         if msg is None:
             break
         weights, mean, var, clip, log_std, n = msg
+        std = np.exp(np.asarray(log_std, float))
         # float32, the torch network's precision (NumpyMLP); the observations are float32
         mlp = pol.NumpyMLP(weights, np.float32)
         norm = pol.Normaliser(np.float32(mean), np.float32(var), clip)
@@ -271,7 +270,7 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1,
             mu = mlp(norm(obs)).astype(float)
             if observe is not None:
                 observe(mu[0])
-            a = mu + np.exp(np.asarray(log_std, float)) * rng.standard_normal((K, A))
+            a = mu + std * rng.standard_normal((K, A))
             nobs, r, term, trunc, info = venv.step(a)
             done = term | trunc
             buf["obs"][k], buf["act"][k], buf["rew"][k] = obs, a, r

@@ -29,6 +29,7 @@ from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
 
 FPS = 30.0
+TARGETS = ("kinematic", "truth")  # what a policy tracks: the regressor's poses, or the truth
 
 
 @dataclass
