@@ -9,11 +9,15 @@ w_p: 0.2
 w_a: 0.2
 horizon: 60
 max_head_error_m: 0.5
+lambda_scale: 17.0
 seed: 0
 workers: 2
+envs_per_worker: 8
 samples_per_iter: 2048
 iterations: 400
 max_minutes: 3.0
+plateau_iters: 10
+plateau_tol: 0.002
 epochs: 5
 minibatch: 512
 policy_lr: 0.00002

@@ -254,6 +254,21 @@ def _sweep_failsafe(args: argparse.Namespace) -> int:
     return 0
 
 
+def _finetune_lambda(args: argparse.Namespace) -> int:
+    from ego_pose_ros.dynamics.finetune import format_lambda, lambda_distribution
+    from ego_pose_ros.kinematic.checkpoint import CheckpointError
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        scales = tuple(float(k) for k in args.scales.split(","))
+        result = lambda_distribution(args.data, args.split, args.kinematic, scales)
+    except (ValueError, RecordingError, CheckpointError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=1) if args.json else format_lambda(result))
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from ego_pose_ros.evaluation.bench import bench, format_report
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
@@ -481,6 +496,21 @@ def build_parser() -> argparse.ArgumentParser:
                         "resets and falls per take (default 12: two a second)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_sweep_failsafe)
+
+    p = verbs.add_parser(
+        "finetune-lambda", help="measure lambda_t's velocity gap on a split",
+        description="The gap between the regressor's head velocity and VIO's, "
+                    "|h_lv_hat - h_lv|^2, over every frame of a split, per action: its "
+                    "quantiles, lambda_t = exp(-k gap) at each scale k, and the k at which the "
+                    "median frame has lambda_t = 0.5 (dynamics/finetune.py).")
+    p.add_argument("--data", required=True, help="data set directory (ego_pose generate)")
+    p.add_argument("--split", default="train", choices=("train", "test", "all"))
+    p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
+    p.add_argument("--scales", default="0.1",
+                   help="comma-separated scales k to report lambda_t at (default 0.1, the "
+                        "seed's)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_finetune_lambda)
 
     p = verbs.add_parser(
         "evaluate", help="the benchmark tables: PoseReg, EgoPose, ours, ours fine-tuned",

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.evaluate import objects_at, run_take
+from ego_pose_ros.dynamics.loop import objects_at, run_take
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
 from ego_pose_ros.dynamics.reference import TakeReference
 from ego_pose_ros.dynamics.sim import SceneSim

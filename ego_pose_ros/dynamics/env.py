@@ -312,12 +312,21 @@ class EgoPoseVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"expected finite actions of shape {(K, A)}, found "
                              f"shape {actions.shape}")
         obs, rewards, terminated, truncated, info = _advance(self.envs, actions)
-        done = terminated | truncated
-        if done.any():
-            info["final_info"], info["_final_info"] = dict(info), done
-            info["final_obs"] = np.full(K, None, object)  # one observation per ended episode
-            info["_final_obs"] = done
-            for i in np.flatnonzero(done):
-                info["final_obs"][i] = obs[i].copy()
-                obs[i], _ = self.envs[i].reset()
-        return obs, rewards, terminated, truncated, info
+        return same_step_autoreset(self.envs, obs, rewards, terminated, truncated, info)
+
+
+def same_step_autoreset(envs: list[gym.Env], obs: np.ndarray, rewards, terminated, truncated,
+                        info: dict):
+    """gymnasium's SAME_STEP autoreset of a batch step: every environment whose episode
+    ended is reset, its row of ``obs`` becomes the new episode's first observation, and
+    ``info["final_obs"]`` / ``info["final_info"]`` (masks ``_final_obs``, ``_final_info``)
+    keep the ended episodes' last observation and the step's info."""
+    done = terminated | truncated
+    if done.any():
+        info["final_info"], info["_final_info"] = dict(info), done
+        info["final_obs"] = np.full(len(envs), None, object)  # one per ended episode
+        info["_final_obs"] = done
+        for i in np.flatnonzero(done):
+            info["final_obs"][i] = obs[i].copy()
+            obs[i], _ = envs[i].reset()
+    return obs, rewards, terminated, truncated, info

@@ -20,7 +20,7 @@ import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
-from ego_pose_ros.humanoid.placement import kinematic_state
+from ego_pose_ros.dynamics.loop import run_take
 from ego_pose_ros.dynamics.policy import PolicyRunner
 from ego_pose_ros.dynamics.reference import TARGETS, TakeReference, reference_paths
 from ego_pose_ros.evaluation.metrics import evaluate_motion
@@ -65,55 +65,6 @@ def object_estimates(path: Path, layout: JointLayout, cache_dir: Path) -> dict[s
                         take.vio_position, take.vio_quat_wxyz)
     save_arrays_atomic(target, out)
     return out
-
-
-def objects_at(described: list[SceneObject], estimates: dict[str, np.ndarray],
-               t: int) -> list[SceneObject]:
-    """The objects estimated by frame t, placed where the estimator put them when first seen."""
-    out = []
-    for obj in described:
-        track = estimates.get(obj.name)
-        if track is None:
-            continue
-        seen = np.flatnonzero(np.isfinite(track[:t + 1, 0]))
-        if seen.size:
-            first = track[seen[0]]
-            out.append(dataclasses.replace(obj, position=first[:3].copy(), yaw=float(first[3])))
-    return out
-
-
-def run_take(runner: PolicyRunner, ref: TakeReference, estimates: dict[str, np.ndarray],
-             camera: tuple[np.ndarray, np.ndarray] | None = None,
-             object_positions: dict[str, np.ndarray] | None = None):
-    """(T, nq) simulated qpos of a take, the number of fall resets and of fail-safe resets.
-    ``camera``: the VIO camera positions (T, 3) and quaternions (T, 4) that place the resets
-    and that the fail-safe checks the head against; by default the reference's own VIO. A dict given as
-    ``object_positions`` receives each simulated object's (T, 3) positions (NaN before it is
-    in the simulation)."""
-    T = ref.num_frames
-    track = {} if object_positions is None else object_positions
-
-    def record(t: int) -> None:
-        for name, (p, _) in runner.sim.object_poses().items():
-            track.setdefault(name, np.full((T, 3), np.nan))[t] = p
-
-    described = [SceneObject.from_description(d) for d in ref.objects]
-    if camera is None:
-        camera = (ref.vio_position, ref.vio_quat)
-    cam = (lambda t: (camera[0][t], camera[1][t]))
-    runner.reset_counts()
-    # moving as the kinematic pose moves from frame 0 to 1, as training starts episodes
-    _, v0 = kinematic_state(runner.layout, ref.kin_qpos[min(1, T - 1)], ref.kin_qpos[0],
-                            ref.kin_joint_vel[0], 30.0)
-    runner.reset(ref.kin_qpos[0], objects_at(described, estimates, 0), v0, camera=cam(0))
-    out = [runner.sim.qpos()]
-    record(0)
-    for t in range(1, T):
-        step = runner.step(ref.kin_qpos[t], ref.kin_joint_vel[t], ref.phi[t],
-                           objects_at(described, estimates, t), camera=cam(t))
-        out.append(step.qpos)
-        record(t)
-    return np.array(out), runner.fall_resets, runner.failsafe_resets
 
 
 def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,

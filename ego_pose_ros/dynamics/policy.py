@@ -141,13 +141,15 @@ class SimStep:
     body_pos: np.ndarray  # (B, 3) every humanoid body, world
     body_quat: np.ndarray  # (B, 4) w x y z
     object_poses: dict[str, tuple[np.ndarray, np.ndarray]]  # simulated objects, world
-    reset: bool  # the humanoid fell, or the fail-safe fired, and it was reset to the kinematic pose
+    reset: bool  # the humanoid fell, or the fail-safe fired (and it was reset to the kinematic pose)
     fell: bool = False  # the reset was a physical fall
 
 
 class PolicyRunner:
     """The policy driving the simulated humanoid frame by frame (or, without a checkpoint,
     plain PD tracking of the kinematic pose: the zero-residual controller)."""
+
+    MAX_SCENES = 8  # scenes kept per runner (each about 0.6 MB)
 
     def __init__(self, payload: dict | None, layout: JointLayout | None = None,
                  env_config: EnvConfig | None = None):
@@ -169,6 +171,7 @@ class PolicyRunner:
                                    payload["obs_var"].numpy().astype(float),
                                    float(payload.get("obs_clip", 5.0)))
         self.sim: SceneSim | None = None
+        self._scenes: dict[tuple, SceneSim] = {}
         self.fall_resets = 0
         self.failsafe_resets = 0
         self.force_N_sum = self.torque_Nm_sum = 0.0  # ours_rfc's root help, summed over steps
@@ -200,8 +203,19 @@ class PolicyRunner:
         return {o.name: (np.asarray(o.position, float), o.quat_wxyz()) for o in objects}
 
     def _scene(self, objects: list[SceneObject]) -> SceneSim:
-        return SceneSim(objects, self.layout, self.env_config.physics_hz,
-                        self.env_config.substeps)
+        """The simulation of a scene with these objects where they are: made once (a model
+        takes about 40 ms to compile, most of a fine-tuning episode) and kept for the
+        runner's next reset or rebuild into the same scene (a reset does not depend on what
+        the simulation did before: SceneSim.reset)."""
+        key = tuple(repr(o) for o in objects)
+        sim = self._scenes.pop(key, None)
+        if sim is None:
+            sim = SceneSim(objects, self.layout, self.env_config.physics_hz,
+                           self.env_config.substeps)
+        self._scenes[key] = sim  # the latest last
+        while len(self._scenes) > self.MAX_SCENES:
+            del self._scenes[next(iter(self._scenes))]
+        return sim
 
     def reset(self, initial_qpos: np.ndarray, objects: list[SceneObject] | None = None,
               initial_qvel: np.ndarray | None = None, camera=None) -> None:
@@ -216,6 +230,12 @@ class PolicyRunner:
         self.sim.reset(q, v, self._poses(objects))
         self._kin_prev = np.asarray(initial_qpos, float).copy()
 
+    def sync_objects(self, objects: list[SceneObject]) -> None:
+        """Bring the objects the simulation holds in line with ``objects`` (an object seen
+        for the first time enters it)."""
+        if {o.name for o in objects} != set(self.sim.names):
+            self._rebuild(list(objects))
+
     def _rebuild(self, objects: list[SceneObject]) -> None:
         """An object seen for the first time: the scene again with it, the humanoid and the
         objects already simulated keeping their state."""
@@ -227,15 +247,21 @@ class PolicyRunner:
         self.sim = self._scene(objects)
         self.sim.reset(qpos, qvel, poses)
 
+    def observation(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
+                    phi: np.ndarray) -> np.ndarray:
+        """s_t (raw, before normalisation) for the step into the frame whose kinematic target
+        is ``kin_qpos``."""
+        s = self.sim
+        return observation(self.obs_layout, self.layout, s.data.qpos[:self.layout.nq],
+                           s.data.qvel[:self.layout.nv], s.body_pos(), phi, s.object_states(),
+                           kin_qpos, self._kin_prev, kin_joint_vel)
+
     def action(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
                phi: np.ndarray) -> np.ndarray:
         if self.mean is None:
             return np.zeros(self.layout.num_joints)
-        s = self.sim
-        obs = observation(self.obs_layout, self.layout, s.data.qpos[:self.layout.nq],
-                          s.data.qvel[:self.layout.nv], s.body_pos(), phi, s.object_states(),
-                          kin_qpos, self._kin_prev, kin_joint_vel)
-        return self.mean(self.norm(obs.astype(float)))
+        return self.mean(self.norm(self.observation(kin_qpos, kin_joint_vel, phi)
+                                   .astype(float)))
 
     def reset_state(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray | None,
                     kin_prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -246,15 +272,20 @@ class PolicyRunner:
                                1.0 / self.sim.dt)
 
     def step(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray, phi: np.ndarray,
-             objects: list[SceneObject] | None = None, camera=None) -> SimStep:
+             objects: list[SceneObject] | None = None, camera=None,
+             action: np.ndarray | None = None, recover: bool = True) -> SimStep:
         """One frame. ``camera``: the head camera's VIO pose of the frame (position,
-        quaternion w x y z), which the fail-safe checks the simulated head camera against."""
+        quaternion w x y z), which the fail-safe checks the simulated head camera against.
+        ``action``: applied instead of the policy's mean (fine-tuning samples its own).
+        ``recover`` false: a fall or the fail-safe is reported (``SimStep.reset``) and the
+        humanoid left as it is (fine-tuning ends its window there)."""
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
         kin_qpos = self.layout.check_qpos(kin_qpos)
-        if objects is not None and {o.name for o in objects} != set(self.sim.names):
-            self._rebuild(list(objects))
-        a = self.action(kin_qpos, kin_joint_vel, phi)
+        if objects is not None:
+            self.sync_objects(objects)
+        a = self.action(kin_qpos, kin_joint_vel, phi) if action is None else \
+            np.asarray(action, float)
         variant = "ours" if self.variant == "zero_residual" else self.variant
         share = act.wrench_share(variant, self.layout, a)
         wrench = None if share is None else act.root_wrench(
@@ -272,8 +303,9 @@ class PolicyRunner:
         if fell or unsafe:
             self.fall_resets += int(fell)
             self.failsafe_resets += int(unsafe)
-            q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev)
-            self.sim.reset(q, v, self.sim.object_poses())
+            if recover:
+                q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev)
+                self.sim.reset(q, v, self.sim.object_poses())
         self._kin_prev = kin_qpos.copy()
         return SimStep(self.sim.qpos(), self.sim.qvel(), self.sim.body_pos().copy(),
                        self.sim.body_quat().copy(), self.sim.object_poses(), fell or unsafe,

@@ -113,6 +113,11 @@ class PPOConfig:
     networks, bit for bit, as ``threads: 1``, in about half its update time on two cores and
     two thirds of ``threads: 2``'s (docs/PERFORMANCE.md). Not the same bits as ``threads: 2``,
     whose matrix products split their sums differently."""
+    plateau_iters: int = 0
+    """Stop when the mean reward per step of the last ``plateau_iters`` iterations is no more
+    than ``plateau_tol`` above that of the ``plateau_iters`` before them (0: no such rule;
+    the budget alone ends the run): fine-tuning's convergence test."""
+    plateau_tol: float = 0.002
     split_key: str = "split"
     """The manifest's split whose train takes `ego_pose train-policy` trains on: ``split`` or
     ``cross_subject_split`` (the held-out subjects are never seen)."""
@@ -125,6 +130,8 @@ class PPOConfig:
             raise ValueError(f"targets must be one of {TARGETS}, found {self.targets!r}")
         if self.envs_per_worker < 1:
             raise ValueError(f"envs_per_worker must be >= 1, found {self.envs_per_worker}")
+        if self.plateau_iters < 0:
+            raise ValueError(f"plateau_iters must be >= 0, found {self.plateau_iters}")
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "PPOConfig":
@@ -192,12 +199,15 @@ def imitation_env(ref_paths: list[str], variant: str, env_cfg: dict,
 
 
 def vectorised(env, num_envs: int):
-    """``num_envs`` copies of the training environment stepped in one batch; any other
-    environment (fine-tuning's, one take) alone, through gymnasium's SyncVectorEnv."""
+    """``num_envs`` copies of the environment stepped in one batch: the training
+    environment's EgoPoseVectorEnv, an environment's own ``vectorised`` (fine-tuning's), or
+    any other alone, through gymnasium's SyncVectorEnv."""
     import gymnasium as gym
 
     if isinstance(env, EgoPoseEnv):
         return EgoPoseVectorEnv(env, num_envs)
+    if hasattr(env, "vectorised"):  # fine-tuning's copies of one take
+        return env.vectorised(num_envs)
     return gym.vector.SyncVectorEnv([lambda: env],
                                     autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 
@@ -241,10 +251,10 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1,
         threadpool_limits(1)
     env = make_env()
     names = env.reward_term_names
-    # an environment whose reward depends on the policy's mean (fine-tuning's action term)
-    # is told the mean before each step
-    observe = getattr(env, "observe_policy_mean", None)
     venv = vectorised(env, envs_per_worker)
+    # an environment whose reward depends on the policy's mean (fine-tuning's action term)
+    # is told the means (K, A) before each step
+    observe = getattr(venv, "observe_policy_mean", None)
     K, A = venv.num_envs, env.action_space.shape[0]
     rng = np.random.default_rng(seed)
     obs, _ = venv.reset(seed=seed)
@@ -269,7 +279,7 @@ def _worker(conn, make_env, seed: int, envs_per_worker: int = 1,
         for k in range(T):
             mu = mlp(norm(obs)).astype(float)
             if observe is not None:
-                observe(mu[0])
+                observe(mu)
             a = mu + std * rng.standard_normal((K, A))
             nobs, r, term, trunc, info = venv.step(a)
             done = term | trunc
@@ -337,6 +347,16 @@ class WorkerPool:
 
 
 # -- training --------------------------------------------------------------------------------
+def plateaued(history: list[dict], window: int, tol: float) -> bool:
+    """The stopping rule of ``plateau_iters``: the mean reward per step of the last
+    ``window`` policy-training iterations at most ``tol`` above the ``window`` before."""
+    rewards = [h["reward"] for h in history if h.get("policy_trained", True)]
+    if window <= 0 or len(rewards) < 2 * window:
+        return False
+    return float(np.mean(rewards[-window:])) - float(np.mean(rewards[-2 * window:-window])) \
+        <= tol
+
+
 def _numpy_weights(net: torch.nn.Module) -> dict:
     return {k: v.detach().numpy().copy() for k, v in net.mean.state_dict().items()}
 
@@ -488,6 +508,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     names = probe.reward_term_names
     t_start = time.perf_counter()
     it = start_iter
+    stopped = "budget"
 
     def elapsed() -> float:
         return elapsed_before + time.perf_counter() - t_start
@@ -562,6 +583,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                 "clip_fraction": clip_frac / steps, "collect_s": t_collect,
                 "iteration_s": seconds, "samples_per_s": N / t_collect,
                 "wall_minutes": elapsed() / 60}
+            row["policy_trained"] = bool(train_pi)
             history.append(row)
             log(f"it {it:4d}  reward {row['reward']:.3f}  ep_len {row['episode_length'] or 0:5.1f}"
                 f"  falls {row['falls']:3d}/{row['episodes']:3d}  failsafe "
@@ -572,6 +594,11 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
             if it % cfg.checkpoint_every == 0:
                 checkpoint()
                 write_curves(history, out, names)
+            if plateaued(history, cfg.plateau_iters, cfg.plateau_tol):
+                log(f"the reward has stopped rising (the last {cfg.plateau_iters} iterations "
+                    f"within {cfg.plateau_tol} of the {cfg.plateau_iters} before): stopping")
+                stopped = "plateau"
+                break
     finally:
         pool.close()
         if side is not None:
@@ -579,8 +606,10 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     checkpoint()
     write_curves(history, out, names)
     Path(str(out.with_suffix("")) + ".train.json").write_text(json.dumps(
-        {"config": asdict(cfg), "history": history, "wall_seconds": elapsed()}, indent=1))
-    return {"iterations": it, "wall_seconds": elapsed(), "history": history}
+        {"config": asdict(cfg), "history": history, "wall_seconds": elapsed(),
+         "stopped": stopped}, indent=1))
+    return {"iterations": it, "wall_seconds": elapsed(), "history": history,
+            "stopped": stopped}
 
 
 def write_curves(history: list[dict], out: Path, names: tuple[str, ...] = TERMS) -> None:

@@ -61,16 +61,21 @@ class SceneSim:
 
     def reset(self, qpos: np.ndarray, qvel: np.ndarray | None = None,
               object_poses: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
-        """The humanoid's state, and where each free object is (at rest)."""
+        """The humanoid's state, and where each free object is (at rest; one not in
+        ``object_poses`` stays where it is). Everything else starts afresh (mj_resetData:
+        time, forces, the solver's warm start), so that a reset's future does not depend on
+        what the simulation did before it."""
         d = self.data
-        for name, adr in self.object_layout.free_qpos.items():
+        free = self.object_layout.free_qpos
+        kept = {name: d.qpos[adr:adr + 7].copy() for name, adr in free.items()}
+        mujoco.mj_resetData(self.model, d)
+        for name, adr in free.items():
             if object_poses and name in object_poses:
                 pos, quat = object_poses[name]
                 d.qpos[adr:adr + 3] = pos
                 d.qpos[adr + 3:adr + 7] = quat
-            dof = int(self.model.jnt_dofadr[self.model.joint(f"{name}_free").id])
-            d.qvel[dof:dof + 6] = 0.0
-        d.xfrc_applied[:] = 0.0
+            else:
+                d.qpos[adr:adr + 7] = kept[name]
         self.tracker.reset(qpos, qvel)
 
     def step(self, target_angles: np.ndarray, target_velocities: np.ndarray | None = None,

@@ -160,7 +160,7 @@ def pd_control_step(frames: int | None = None) -> dict:
 def stages(policy: str | None = None) -> dict:
     """Each stage per frame over the sit sample's frames."""
     from ego_pose_ros.dataset.reader import read_take
-    from ego_pose_ros.dynamics.evaluate import objects_at
+    from ego_pose_ros.dynamics.loop import objects_at
     from ego_pose_ros.dynamics.policy import PolicyRunner
     from ego_pose_ros.geometry import object_yaw
     from ego_pose_ros.humanoid.layout import JointLayout

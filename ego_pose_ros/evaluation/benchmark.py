@@ -32,10 +32,11 @@ from pathlib import Path
 import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic, write_text_atomic
-from ego_pose_ros.dataset.reader import load_manifest, take_paths
+from ego_pose_ros.dataset.reader import load_manifest, read_take, take_paths
 from ego_pose_ros.dynamics import finetune as ft
-from ego_pose_ros.dynamics.evaluate import object_estimates, run_take
+from ego_pose_ros.dynamics.evaluate import object_estimates
 from ego_pose_ros.dynamics.failsafe import OFF
+from ego_pose_ros.dynamics.loop import run_take
 from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
 from ego_pose_ros.evaluation.bench import machine
@@ -116,7 +117,6 @@ class Harness:
             if self.runners["ours_rfc"].variant != "ours_rfc":
                 raise ValueError(f"{rfc}: expected an ours_rfc checkpoint, found "
                                  f"{self.runners['ours_rfc'].variant}")
-        self._targets: dict[str, ft.RecordingTarget] = {}  # the take being fine-tuned
         self.imitation = (PolicyRunner.from_checkpoint(imitation, self.layout) if imitation
                           else None)
         if self.imitation is not None and self.imitation.mean is None:
@@ -126,21 +126,20 @@ class Harness:
         self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
             self.runners["ours"].env_config, failsafe=OFF))
 
-    def finetuned(self, path: Path, variant: str) -> Path:
-        """The fine-tuned checkpoint of a take (made once, then reused)."""
-        target = self.out / "finetuned" / path.name / f"{variant}.pt"
-        if target.is_file():
-            return target
+    def finetuned(self, path: Path, variant: str, target: ft.RecordingTarget) -> Path:
+        """The fine-tuned checkpoint of a take (made once, then reused), tuned on ``target``:
+        the arrays the take is scored on."""
+        ckpt = self.out / "finetuned" / path.name / f"{variant}.pt"
+        if ckpt.is_file():
+            return ckpt
         terms, lam = FINETUNE_VARIANTS[variant]
         cfg = dataclasses.replace(self.config.finetune, terms=terms, adaptive_lambda=lam)
-        target.parent.mkdir(parents=True, exist_ok=True)
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
         t0 = time.monotonic()
-        if path.name not in self._targets:  # one take's sensors, for each of its variants
-            self._targets = {path.name: ft.build_target(path, self.kinematic)}
-        ft.finetune(path, self.policy, target, cfg, self.kinematic, log=lambda *_: None,
-                    target=self._targets[path.name])
+        ft.finetune(path, self.policy, ckpt, cfg, self.kinematic, log=lambda *_: None,
+                    target=target)
         self.log(f"  fine-tuned {path.name} ({variant}) in {time.monotonic() - t0:.0f} s")
-        return target
+        return ckpt
 
     def take(self, path: Path, ref_path: Path, variants: tuple[str, ...],
              seed_ref_path: Path | None = None) -> dict:
@@ -194,8 +193,12 @@ class Harness:
             rows[name] = simulate(runner, name)
         ablation = {}
         if self.config.finetune_enabled:
+            # tuned on the arrays it is scored on (the loop's targets, sensors only)
+            target = ft.target_from_reference(
+                self.model, self.layout, ref, estimates,
+                read_take(path, self.layout, images=False).vio_linear_velocity, seed.kin_qpos)
             for variant in dict.fromkeys(("full_lambda", *variants)):
-                ckpt = self.finetuned(path, variant)
+                ckpt = self.finetuned(path, variant, target)
                 runner = PolicyRunner.from_checkpoint(ckpt, self.layout)
                 ablation[variant] = simulate(runner, f"finetuned_{variant}")
             rows["ours_finetuned"] = ablation["full_lambda"]
