@@ -130,6 +130,8 @@ def test_windows_step_together(target, layout, pretrained):
         obs, r, term, trunc, info = venv.step(mean)
         assert r.shape == (3,) and info["reward_terms"]["r_a"].shape == (3,)
         np.testing.assert_allclose(info["reward_terms"]["r_a"][~(term | trunc)], 1.0)
+        for i in np.flatnonzero(~(term | trunc)):  # the batch's observations are each one's
+            np.testing.assert_array_equal(obs[i], venv.envs[i].loop.observation())
         ended += int((term | trunc).sum())
     assert ended >= 3  # windows of 5 steps end and start again in the same step
     with pytest.raises(ValueError, match="shape"):

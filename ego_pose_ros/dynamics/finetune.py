@@ -51,7 +51,7 @@ from ego_pose_ros.dataset.record import head_camera_track
 from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics.env import same_step_autoreset
-from ego_pose_ros.dynamics.loop import TakeLoop
+from ego_pose_ros.dynamics.loop import TakeLoop, observe_all
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_ppo
 from ego_pose_ros.dynamics.reference import FPS, ground_truth_arrays, local_body_quats
 from ego_pose_ros.dynamics.reward import rotation_angle
@@ -339,7 +339,9 @@ class FinetuneEnv(gym.Env):
             r = (1.0 - act.RFC_WEIGHT) * r + act.RFC_WEIGHT * terms["r_rfc"]
         return float(r)
 
-    def step(self, action):
+    def step(self, action, observe: bool = True):
+        """gymnasium's step; ``observe`` false leaves the next observation to the caller
+        (FinetuneVectorEnv computes a batch's at once)."""
         action = np.asarray(action, float)
         if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
             raise ValueError(f"expected a finite action of shape {self.action_space.shape}, "
@@ -359,7 +361,8 @@ class FinetuneEnv(gym.Env):
                 "failsafe": unsafe, "head_error_m": terms["head_error_m"],
                 "lambda": float(self.lam[self.t]), "frame": self.t}
         # a window that ended is not observed again (the vector environment resets it)
-        self._obs = self._obs if terminated else self.loop.observation()
+        if observe and not terminated:
+            self._obs = self.loop.observation()
         return self._obs, self.reward(terms), terminated, truncated, info
 
     def vectorised(self, num_envs: int) -> "FinetuneVectorEnv":
@@ -406,8 +409,13 @@ class FinetuneVectorEnv(gym.vector.VectorEnv):
         if actions.shape != (K, A) or not np.all(np.isfinite(actions)):
             raise ValueError(f"expected finite actions of shape {(K, A)}, found "
                              f"shape {actions.shape}")
-        steps = [e.step(a) for e, a in zip(self.envs, actions)]
-        obs = np.stack([s[0] for s in steps])
+        steps = [e.step(a, observe=False) for e, a in zip(self.envs, actions)]
+        live = [i for i, s in enumerate(steps) if not s[2]]
+        if live:
+            batch = observe_all([self.envs[i].loop for i in live])
+            for i, o in zip(live, batch):
+                self.envs[i]._obs = o
+        obs = np.stack([e._obs for e in self.envs])
         infos = [s[4] for s in steps]
         info = {"reward_terms": {k: np.array([i["reward_terms"][k] for i in infos])
                                  for k in self.reward_term_names},

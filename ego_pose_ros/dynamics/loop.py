@@ -25,6 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ego_pose_ros.dynamics.observation import ObjectBatch, observation, observations
 from ego_pose_ros.dynamics.policy import PolicyRunner
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.placement import kinematic_state
@@ -91,9 +92,14 @@ class TakeLoop:
         self.camera = camera if camera is not None else (targets.vio_position,
                                                          targets.vio_quat)
         self.t = 0
+        self._objects: dict[int, list[SceneObject]] = {}
 
     def objects(self, t: int) -> list[SceneObject]:
-        return objects_at(self.described, self.estimates, t)
+        """The objects seen by frame t (the same list for every frame until the next one
+        is seen: computed once per frame of the take)."""
+        if t not in self._objects:
+            self._objects[t] = objects_at(self.described, self.estimates, t)
+        return self._objects[t]
 
     def start(self, t: int) -> None:
         """The humanoid at frame t's start state, among the objects seen by then."""
@@ -108,10 +114,14 @@ class TakeLoop:
         """The policy's state for the step into frame t + 1 (the objects seen by then enter
         the simulation first, as :meth:`step` would put them); at the take's last frame,
         against that frame again (a window's final observation, for its value)."""
+        return observation(self.runner.obs_layout, self.runner.layout,
+                           *self.observation_inputs())
+
+    def observation_inputs(self) -> tuple:
         g = self.targets
         n = min(self.t + 1, g.num_frames - 1)
         self.runner.sync_objects(self.objects(n))
-        return self.runner.observation(g.kin_qpos[n], g.kin_joint_vel[n], g.phi[n])
+        return self.runner.observation_inputs(g.kin_qpos[n], g.kin_joint_vel[n], g.phi[n])
 
     def step(self, action: np.ndarray | None = None, recover: bool = True):
         """Simulate into frame t + 1 with ``action`` (None: the runner's own policy mean);
@@ -122,6 +132,21 @@ class TakeLoop:
         t = self.t
         return self.runner.step(g.kin_qpos[t], g.kin_joint_vel[t], g.phi[t], self.objects(t),
                                 camera=self._camera(t), action=action, recover=recover)
+
+
+def observe_all(loops: list[TakeLoop]) -> np.ndarray:
+    """(N, dim): :meth:`TakeLoop.observation` of every loop in one pass of the observation
+    code over the batch (the same numbers as one at a time)."""
+    qpos, qvel, body, phi, objects, kin, prev, vel = zip(*(lp.observation_inputs()
+                                                           for lp in loops))
+
+    def stack(rows):
+        return None if rows[0] is None else np.stack([np.asarray(r, float) for r in rows])
+
+    r = loops[0].runner
+    return observations(r.obs_layout, r.layout, stack(qpos), stack(qvel), stack(body),
+                        stack(phi), ObjectBatch.from_lists([list(o) for o in objects]),
+                        stack(kin), stack(prev), stack(vel))
 
 
 def run_take(runner: PolicyRunner, ref: TakeTargets, estimates: dict[str, np.ndarray],

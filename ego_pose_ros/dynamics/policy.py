@@ -251,10 +251,16 @@ class PolicyRunner:
                     phi: np.ndarray) -> np.ndarray:
         """s_t (raw, before normalisation) for the step into the frame whose kinematic target
         is ``kin_qpos``."""
+        return observation(self.obs_layout, self.layout,
+                           *self.observation_inputs(kin_qpos, kin_joint_vel, phi))
+
+    def observation_inputs(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
+                           phi: np.ndarray) -> tuple:
+        """What :func:`observation` takes after the layouts, for this state (a batch of
+        runners stacks them: dynamics/loop.py, observe_all)."""
         s = self.sim
-        return observation(self.obs_layout, self.layout, s.data.qpos[:self.layout.nq],
-                           s.data.qvel[:self.layout.nv], s.body_pos(), phi, s.object_states(),
-                           kin_qpos, self._kin_prev, kin_joint_vel)
+        return (s.data.qpos[:self.layout.nq].copy(), s.data.qvel[:self.layout.nv].copy(),
+                s.body_pos(), phi, s.object_states(), kin_qpos, self._kin_prev, kin_joint_vel)
 
     def action(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
                phi: np.ndarray) -> np.ndarray:
