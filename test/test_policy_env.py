@@ -211,3 +211,38 @@ def test_residual_root_force_pushes_the_root_and_is_kept_small_by_its_term(refs,
     wrench = act.root_wrench(share, np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]))
     np.testing.assert_allclose(wrench, [0.0, act.RFC_FORCE_N, 0, 0, 0, -act.RFC_TORQUE_NM],
                                atol=1e-9)  # a quarter turn: forward is +y
+
+
+def test_vio_in_the_state(refs, layout):
+    """v_t: zero where the simulated head camera is VIO's camera; the position difference in
+    the simulated heading frame; and the training environment and the runner compute the
+    same part for the same state."""
+    from ego_pose_ros.dynamics.observation import vio_features
+    from ego_pose_ros.dynamics.policy import PolicyRunner
+
+    head = np.array([[1.0, 2.0, 1.6, 1.0, 0.0, 0.0, 0.5, 0.0, 0.0]])
+    np.testing.assert_allclose(vio_features(head, head, np.zeros(1)),
+                               [[0, 0, 0, 1, 0, 0, 0, 0]], atol=1e-12)
+    vio = head.copy()
+    vio[0, 0] += 0.3  # 0.3 m along world x; the body faces world y
+    vio[0, 3:5] = [0.0, 1.0]  # the VIO camera looks 90 deg to the left of the head's
+    v = vio_features(head, vio, np.array([np.pi / 2]))[0]
+    np.testing.assert_allclose(v[:3], [0.0, -0.3, 0.0], atol=1e-12)  # to the body's right
+    np.testing.assert_allclose(v[3:5], [0.0, 1.0], atol=1e-12)
+
+    config = EnvConfig(vio_head=True)
+    env = EgoPoseEnv(refs, layout, "ours_rfc", config)
+    part = env.obs_layout.parts()["v"]
+    assert part.stop == env.obs_layout.dim and part.stop - part.start == 8
+    obs, _ = env.reset(seed=1, options={"take": 0, "frame": 20})
+    assert np.all(np.isfinite(obs[part]))
+    # the true start is within a few centimetres of where VIO says the camera is
+    assert np.linalg.norm(obs[part][:3]) < 0.1
+    runner = PolicyRunner(None, layout, config)
+    runner.obs_layout = env.obs_layout  # its observation alone, no network needed
+    ref = refs[0]
+    runner.reset(env.sim.qpos(), [], env.sim.qvel(), camera=(ref.vio_position[20],
+                                                               ref.vio_quat[20]))
+    mine = runner.observation(ref.kin_qpos[21], ref.kin_joint_vel[21], ref.phi[21],
+                              camera=(ref.vio_position[21], ref.vio_quat[21]))
+    np.testing.assert_allclose(mine[part], obs[part], atol=1e-5)

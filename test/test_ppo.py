@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from ego_pose_ros.dynamics import policy as pol
+from ego_pose_ros.dynamics import ppo
 from ego_pose_ros.dynamics.env import EgoPoseEnv, EnvConfig
 from ego_pose_ros.dynamics.ppo import PPOConfig, RunningStats, gae, train_policy
 from ego_pose_ros.dynamics.reference import TakeReference
@@ -256,3 +257,28 @@ def test_a_run_starts_from_another_runs_networks(sample_refs, layout, tmp_path):
                      PPOConfig(**tiny, iterations=0, variant="egopose"), init_from=first)
     with pytest.raises(ValueError, match="targets must be one of"):
         PPOConfig(targets="vio")
+
+
+def test_a_run_with_vio_in_the_state_starts_from_a_run_without(sample_refs, layout, tmp_path):
+    """--init-from a policy whose state has no VIO part: the new inputs start with zero
+    weights, so the first actions are the starting policy's, whatever VIO says."""
+    tiny = dict(workers=0, samples_per_iter=256, epochs=1, minibatch=128, value_warmup_iters=0,
+                horizon=10, hidden=(16, 16), variant="ours_rfc")
+    first = tmp_path / "plain.pt"
+    train_policy(sample_refs[:1], first, PPOConfig(**tiny, iterations=1), log=lambda *_: None)
+    second = tmp_path / "vio.pt"
+    train_policy(sample_refs[:1], second, PPOConfig(**tiny, iterations=1, vio_head=True),
+                 log=lambda *_: None, init_from=first)
+    a, b = pol.load(first, layout.joint_names), pol.load(second, layout.joint_names)
+    la, lb = pol.obs_layout_from(a), pol.obs_layout_from(b)
+    assert lb.dim == la.dim + 8 and lb.parts()["v"] == slice(la.dim, la.dim + 8)
+    widened, fresh = ppo.widened(a, lb)
+    assert fresh == slice(la.dim, lb.dim)
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((5, lb.dim))
+    old = pol.NumpyMLP(a["policy"])(obs[:, :la.dim])
+    np.testing.assert_allclose(pol.NumpyMLP(widened["policy"])(obs), old, rtol=1e-6)
+    # the run's statistics for the new values come from its samples, not the placeholders
+    assert not np.allclose(b["obs_var"][la.dim:].numpy(), 1.0)
+    with pytest.raises(ValueError, match="observation layout differs"):
+        ppo.widened(b, la)  # a part cannot be dropped

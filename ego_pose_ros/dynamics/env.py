@@ -27,7 +27,8 @@ from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics import reward as rw
 from ego_pose_ros.dynamics.action import target_angles
 from ego_pose_ros.dynamics.failsafe import FailSafe
-from ego_pose_ros.dynamics.observation import ObjectBatch, ObservationLayout, observations
+from ego_pose_ros.dynamics.observation import (ObjectBatch, ObservationLayout, observations,
+                                              vio_camera)
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -51,6 +52,8 @@ class EnvConfig:
     kinematic_init_fraction: float = 0.0
     # the kinematic root relative to the simulated one in the state (ObservationLayout)
     root_target: bool = True
+    # the VIO camera against the simulated head camera in the state (ObservationLayout)
+    vio_head: bool = False
     weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
     # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
     # from before it gets the default
@@ -103,8 +106,15 @@ def _observations(envs: list["EgoPoseEnv"], qpos, qvel, xpos) -> np.ndarray:
     kin_vel = np.stack([e.ref.kin_joint_vel[n] for e, n in zip(envs, nxt)])
     phi = np.stack([e.ref.phi[n] for e, n in zip(envs, nxt)])
     objects = ObjectBatch.from_lists([e.sim.object_states() for e in envs])
+    head = vio = None
+    if e0.obs_layout.vio_dim:
+        head = np.stack([e.sim.head_camera_state() for e in envs])
+        vio = vio_camera(np.stack([e.ref.vio_position[n] for e, n in zip(envs, nxt)]),
+                         np.stack([e.ref.vio_quat[n] for e, n in zip(envs, nxt)]),
+                         np.stack([e.ref.vio_position[max(n - 1, 0)] for e, n in zip(envs, nxt)]),
+                         FPS)
     return observations(e0.obs_layout, e0.layout, qpos, qvel, xpos[:, e0.layout.body_ids], phi,
-                        objects, kin, kin_prev, kin_vel, FPS)
+                        objects, kin, kin_prev, kin_vel, FPS, head, vio)
 
 
 def _terms(envs: list["EgoPoseEnv"], qpos, qvel, xpos, xquat) -> dict[str, np.ndarray]:
@@ -178,7 +188,7 @@ class EgoPoseEnv(gym.Env):
         self.config = config or EnvConfig()
         self.obs_layout = ObservationLayout(variant, layout.num_joints, len(layout.body_ids),
                                             references[0].phi.shape[1],
-                                            self.config.root_target)
+                                            self.config.root_target, self.config.vio_head)
         self.variant = variant
         if variant == "ours_rfc":
             self.reward_term_names = rw.TERMS + ("r_rfc",)

@@ -121,7 +121,8 @@ class TakeLoop:
         g = self.targets
         n = min(self.t + 1, g.num_frames - 1)
         self.runner.sync_objects(self.objects(n))
-        return self.runner.observation_inputs(g.kin_qpos[n], g.kin_joint_vel[n], g.phi[n])
+        return self.runner.observation_inputs(g.kin_qpos[n], g.kin_joint_vel[n], g.phi[n],
+                                              self._camera(n))
 
     def step(self, action: np.ndarray | None = None, recover: bool = True):
         """Simulate into frame t + 1 with ``action`` (None: the runner's own policy mean);
@@ -137,8 +138,8 @@ class TakeLoop:
 def observe_all(loops: list[TakeLoop]) -> np.ndarray:
     """(N, dim): :meth:`TakeLoop.observation` of every loop in one pass of the observation
     code over the batch (the same numbers as one at a time)."""
-    qpos, qvel, body, phi, objects, kin, prev, vel = zip(*(lp.observation_inputs()
-                                                           for lp in loops))
+    qpos, qvel, body, phi, objects, kin, prev, vel, fps, head, vio = zip(
+        *(lp.observation_inputs() for lp in loops))
 
     def stack(rows):
         return None if rows[0] is None else np.stack([np.asarray(r, float) for r in rows])
@@ -146,7 +147,7 @@ def observe_all(loops: list[TakeLoop]) -> np.ndarray:
     r = loops[0].runner
     return observations(r.obs_layout, r.layout, stack(qpos), stack(qvel), stack(body),
                         stack(phi), ObjectBatch.from_lists([list(o) for o in objects]),
-                        stack(kin), stack(prev), stack(vel))
+                        stack(kin), stack(prev), stack(vel), fps[0], stack(head), stack(vio))
 
 
 def run_take(runner: PolicyRunner, ref: TakeTargets, estimates: dict[str, np.ndarray],

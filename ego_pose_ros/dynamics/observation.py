@@ -18,6 +18,11 @@ q_bar_t (kinematic target of the frame being simulated): root height; gravity in
     is relative to the simulated one: its position in the simulated heading frame and the
     heading difference (cos, sin), so that the simulation can follow the target's trajectory
     and not only its local motion.
+v_t (``vio_head``): where VIO puts the camera of the frame being simulated against the
+    simulated head camera: the position difference in the simulated heading frame, the
+    difference of the optical axes' headings (cos, sin), and the velocity difference in the
+    heading frame (VIO's by finite difference of its positions): what the fail-safe's head
+    test and fine-tuning's head terms compare, in the state.
 
 The EgoPose baseline sees z_t and phi_t only; ours_rfc sees what ours sees.
 """
@@ -29,11 +34,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ego_pose_ros.dynamics.action import RESIDUAL_VARIANTS, VARIANTS
+from ego_pose_ros.geometry import up_axes
 from ego_pose_ros.humanoid.layout import JointLayout
 
 OBJECT_SLOTS = 3
 OBJECT_KINDS = ("chair", "box", "obstacle")
 OBJECT_FEATURES = 1 + len(OBJECT_KINDS) + 3 + 2 + 3
+VIO_FEATURES = 3 + 2 + 3
 
 
 # Every function below takes one sample or a batch: arrays with any leading dimensions
@@ -86,6 +93,7 @@ class ObservationLayout:
     num_bodies: int
     phi_dim: int
     root_target: bool = True  # checkpoints from before it have no such part
+    vio_head: bool = False  # the VIO camera against the simulated head camera (v_t)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -105,11 +113,17 @@ class ObservationLayout:
             return 0
         return 1 + 3 + 3 * self.num_joints + 3 + 1 + (5 if self.root_target else 0)
 
+    @property
+    def vio_dim(self) -> int:
+        return VIO_FEATURES if self.vio_head and self.variant in RESIDUAL_VARIANTS else 0
+
     def parts(self) -> dict[str, slice]:
-        """name -> slice of the flat vector (z, phi, o, q_bar; the last two for ours only)."""
+        """name -> slice of the flat vector (z, phi, o, q_bar, v; the last three for ours
+        only, v last so that a layout with it extends one without)."""
         out, start = {}, 0
         for name, dim in (("z", self.humanoid_dim), ("phi", self.phi_dim),
-                          ("o", self.object_dim), ("q_bar", self.kinematic_dim)):
+                          ("o", self.object_dim), ("q_bar", self.kinematic_dim),
+                          ("v", self.vio_dim)):
             if dim:
                 out[name] = slice(start, start + dim)
                 start += dim
@@ -117,12 +131,13 @@ class ObservationLayout:
 
     @property
     def dim(self) -> int:
-        return self.humanoid_dim + self.phi_dim + self.object_dim + self.kinematic_dim
+        return (self.humanoid_dim + self.phi_dim + self.object_dim + self.kinematic_dim
+                + self.vio_dim)
 
     def describe(self) -> dict:
         return {"variant": self.variant, "num_joints": self.num_joints,
                 "num_bodies": self.num_bodies, "phi_dim": self.phi_dim,
-                "root_target": self.root_target,
+                "root_target": self.root_target, "vio_head": self.vio_head,
                 "parts": {k: [v.start, v.stop] for k, v in self.parts().items()}}
 
 
@@ -240,12 +255,35 @@ def kinematic_features(layout: JointLayout, kin_qpos: np.ndarray, kin_prev: np.n
     return np.concatenate(parts, axis=-1)
 
 
+def vio_features(head: np.ndarray, vio: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """v_t (N, VIO_FEATURES): ``head`` and ``vio`` (N, 9), each a camera's position, optical
+    axis and linear velocity (world); ``yaw`` (N,) the simulated root heading."""
+    c, s = np.cos(yaw)[..., None], np.sin(yaw)[..., None]
+    both = _turned(np.stack([vio[..., 0:3] - head[..., 0:3], vio[..., 6:9] - head[..., 6:9]],
+                            axis=-2), c, s)
+    d = wrap_angle(np.arctan2(vio[..., 4], vio[..., 3]) - np.arctan2(head[..., 4], head[..., 3]))
+    return np.concatenate([both[..., 0, :], np.cos(d)[..., None], np.sin(d)[..., None],
+                           both[..., 1, :]], axis=-1)
+
+
+def vio_camera(position: np.ndarray, quat_wxyz: np.ndarray, prev_position: np.ndarray | None,
+               fps: float = 30.0) -> np.ndarray:
+    """(..., 9) a VIO camera pose as :func:`vio_features` takes it: position, optical axis
+    (the camera's z, ROS optical axes) and velocity by finite difference from the previous
+    frame's position (none: zero)."""
+    position = np.asarray(position, float)
+    vel = np.zeros(position.shape) if prev_position is None else \
+        (position - np.asarray(prev_position, float)) * fps
+    return np.concatenate([position, up_axes(quat_wxyz), vel], axis=-1)
+
+
 def observations(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel, body_pos,
                  phi, objects: ObjectBatch | None = None, kin_qpos=None, kin_prev=None,
-                 kin_joint_vel=None, fps: float = 30.0) -> np.ndarray:
+                 kin_joint_vel=None, fps: float = 30.0, head=None, vio=None) -> np.ndarray:
     """s_t of N samples at once, (N, dim) float32: ``qpos`` (N, nq), ``qvel`` (N, nv),
     ``body_pos`` (N, B, 3), ``phi`` (N, phi_dim), and for ours the objects and the kinematic
-    targets (N, nq), (N, nq) or None, (N, J)."""
+    targets (N, nq), (N, nq) or None, (N, J); with ``vio_head`` the simulated head camera
+    and the VIO camera, (N, 9) each (:func:`vio_features`; VIO None: no difference)."""
     z, yaw = humanoid_features(layout, qpos, qvel, body_pos)
     parts = [z, np.asarray(phi, float)]
     if obs_layout.variant in RESIDUAL_VARIANTS:
@@ -255,6 +293,10 @@ def observations(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel,
         parts.append(kinematic_features(
             layout, kin_qpos, kin_prev, kin_joint_vel, qpos[..., layout.joint_qpos], fps,
             *((root, yaw) if obs_layout.root_target else (None, None))))
+        if obs_layout.vio_dim:
+            head = np.asarray(head, float)
+            parts.append(vio_features(head, head if vio is None else np.asarray(vio, float),
+                                      yaw))
     out = np.concatenate(parts, axis=-1).astype(np.float32)
     if out.shape[-1] != obs_layout.dim:
         raise ValueError(f"observation has {out.shape[-1]} values, the layout expects "
@@ -264,11 +306,11 @@ def observations(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel,
 
 def observation(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel, body_pos,
                 phi, objects: list[ObjectState] | None = None, kin_qpos=None, kin_prev=None,
-                kin_joint_vel=None, fps: float = 30.0) -> np.ndarray:
+                kin_joint_vel=None, fps: float = 30.0, head=None, vio=None) -> np.ndarray:
     """s_t of one sample, (dim,) float32 (:func:`observations` of a batch of one)."""
     def one(x):
         return None if x is None else np.asarray(x, float)[None]
 
     return observations(obs_layout, layout, one(qpos), one(qvel), one(body_pos), one(phi),
                         ObjectBatch.from_lists([list(objects or [])]), one(kin_qpos),
-                        one(kin_prev), one(kin_joint_vel), fps)[0]
+                        one(kin_prev), one(kin_joint_vel), fps, one(head), one(vio))[0]

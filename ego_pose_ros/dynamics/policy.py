@@ -29,13 +29,15 @@ from torch import nn
 from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics.env import EnvConfig
 from ego_pose_ros.humanoid.placement import kinematic_state
-from ego_pose_ros.dynamics.observation import ObservationLayout, observation
+from ego_pose_ros.dynamics.observation import ObservationLayout, observation, vio_camera
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.kinematic.checkpoint import (  # noqa: F401 (CheckpointError, save: re-export)
     CheckpointError, load_checked, save)
 from ego_pose_ros.scene.objects import SceneObject
+
+FPS = 30.0  # the camera's frame rate: one control step per image
 
 FORMAT = "ego_pose_ros/policy"
 VERSION = 1
@@ -118,7 +120,7 @@ class Normaliser:
 def obs_layout_from(payload: dict) -> ObservationLayout:
     d = payload["obs_layout"]
     return ObservationLayout(d["variant"], d["num_joints"], d["num_bodies"], d["phi_dim"],
-                             bool(d.get("root_target", False)))
+                             bool(d.get("root_target", False)), bool(d.get("vio_head", False)))
 
 
 def load(path: str | Path, joint_names: tuple[str, ...] | None = None) -> dict:
@@ -177,6 +179,7 @@ class PolicyRunner:
         self.force_N_sum = self.torque_Nm_sum = 0.0  # ours_rfc's root help, summed over steps
         self.steps = 0
         self._kin_prev: np.ndarray | None = None
+        self._camera_prev: np.ndarray | None = None  # the last frame's VIO camera position
 
     def reset_counts(self) -> None:
         """Zero the falls, fail-safe resets and root-force sums (a new take)."""
@@ -222,13 +225,15 @@ class PolicyRunner:
         """Start from ``initial_qpos``, the frame's kinematic target as it comes: placed on
         VIO upstream, by the one placement function (:func:`at_camera`, through
         ``kinematic.infer.take_targets`` and kinematic_node), never a second time here.
-        ``camera`` is accepted for symmetry with :meth:`step` and not used."""
+        ``camera``: the frame's VIO camera pose (the next step's VIO velocity starts
+        from it)."""
         objects = list(objects or [])
         self.sim = self._scene(objects)
         q = self.layout.check_qpos(initial_qpos)
         v = np.zeros(self.layout.nv) if initial_qvel is None else np.asarray(initial_qvel, float)
         self.sim.reset(q, v, self._poses(objects))
         self._kin_prev = np.asarray(initial_qpos, float).copy()
+        self._camera_prev = None if camera is None else np.asarray(camera[0], float).copy()
 
     def sync_objects(self, objects: list[SceneObject]) -> None:
         """Bring the objects the simulation holds in line with ``objects`` (an object seen
@@ -248,25 +253,31 @@ class PolicyRunner:
         self.sim.reset(qpos, qvel, poses)
 
     def observation(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
-                    phi: np.ndarray) -> np.ndarray:
+                    phi: np.ndarray, camera=None) -> np.ndarray:
         """s_t (raw, before normalisation) for the step into the frame whose kinematic target
-        is ``kin_qpos``."""
+        is ``kin_qpos`` and whose VIO camera pose is ``camera`` (position, quaternion)."""
         return observation(self.obs_layout, self.layout,
-                           *self.observation_inputs(kin_qpos, kin_joint_vel, phi))
+                           *self.observation_inputs(kin_qpos, kin_joint_vel, phi, camera))
 
     def observation_inputs(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
-                           phi: np.ndarray) -> tuple:
+                           phi: np.ndarray, camera=None) -> tuple:
         """What :func:`observation` takes after the layouts, for this state (a batch of
         runners stacks them: dynamics/loop.py, observe_all)."""
         s = self.sim
+        head = vio = None
+        if self.obs_layout.vio_dim:
+            head = s.head_camera_state()
+            if camera is not None:
+                vio = vio_camera(camera[0], camera[1], self._camera_prev, FPS)
         return (s.data.qpos[:self.layout.nq].copy(), s.data.qvel[:self.layout.nv].copy(),
-                s.body_pos(), phi, s.object_states(), kin_qpos, self._kin_prev, kin_joint_vel)
+                s.body_pos(), phi, s.object_states(), kin_qpos, self._kin_prev, kin_joint_vel,
+                FPS, head, vio)
 
     def action(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,
-               phi: np.ndarray) -> np.ndarray:
+               phi: np.ndarray, camera=None) -> np.ndarray:
         if self.mean is None:
             return np.zeros(self.layout.num_joints)
-        return self.mean(self.norm(self.observation(kin_qpos, kin_joint_vel, phi)
+        return self.mean(self.norm(self.observation(kin_qpos, kin_joint_vel, phi, camera)
                                    .astype(float)))
 
     def reset_state(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray | None,
@@ -290,7 +301,7 @@ class PolicyRunner:
         kin_qpos = self.layout.check_qpos(kin_qpos)
         if objects is not None:
             self.sync_objects(objects)
-        a = self.action(kin_qpos, kin_joint_vel, phi) if action is None else \
+        a = self.action(kin_qpos, kin_joint_vel, phi, camera) if action is None else \
             np.asarray(action, float)
         variant = "ours" if self.variant == "zero_residual" else self.variant
         share = act.wrench_share(variant, self.layout, a)
@@ -313,6 +324,7 @@ class PolicyRunner:
                 q, v = self.reset_state(kin_qpos, kin_joint_vel, self._kin_prev)
                 self.sim.reset(q, v, self.sim.object_poses())
         self._kin_prev = kin_qpos.copy()
+        self._camera_prev = None if camera is None else np.asarray(camera[0], float).copy()
         return SimStep(self.sim.qpos(), self.sim.qvel(), self.sim.body_pos().copy(),
                        self.sim.body_quat().copy(), self.sim.object_poses(), fell or unsafe,
                        fell)

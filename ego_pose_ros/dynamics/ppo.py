@@ -100,6 +100,9 @@ class PPOConfig:
     ground truth (EnvConfig)."""
     root_target: bool = True
     """The kinematic root relative to the simulated one in the state (ObservationLayout)."""
+    vio_head: bool = False
+    """The VIO camera against the simulated head camera in the state (ObservationLayout,
+    v_t)."""
     failsafe_tilt_deg: float = 20.0
     """Episode ends when the root tilt is this far from the kinematic pose's (FailSafe)."""
     failsafe_head_m: float = 0.5
@@ -148,7 +151,7 @@ class PPOConfig:
         return EnvConfig(horizon=self.horizon, max_root_error_m=self.max_root_error_m,
                          start_frames=tuple(self.start_frames),
                          kinematic_init_fraction=self.kinematic_init_fraction,
-                         root_target=self.root_target,
+                         root_target=self.root_target, vio_head=self.vio_head,
                          failsafe=FailSafe(self.failsafe_tilt_deg, self.failsafe_head_m))
 
 
@@ -347,6 +350,40 @@ class WorkerPool:
 
 
 # -- training --------------------------------------------------------------------------------
+def widened(payload: dict, obs_layout) -> tuple[dict, slice | None]:
+    """A starting policy for a run whose observation layout is ``obs_layout``: the payload
+    itself where the layouts agree; where the run's adds the VIO part v_t at the end (the
+    starting policy's observation is a prefix), the payload with both networks' first layers
+    given zero weights for the new values (the start behaves exactly as the starting policy)
+    and placeholder statistics for them, and the slice of the new values."""
+    have = payload["obs_layout"]
+    want = obs_layout.describe()
+    if have == want:
+        return payload, None
+    same = {k: v for k, v in have.items() if k not in ("parts", "vio_head")} == \
+        {k: v for k, v in want.items() if k not in ("parts", "vio_head")}
+    old_dim = payload["obs_mean"].shape[0]
+    if not (same and not have.get("vio_head") and want["vio_head"]
+            and {k: v for k, v in want["parts"].items() if k != "v"} == have["parts"]
+            and want["parts"]["v"][0] == old_dim):
+        raise ValueError("the starting policy's observation layout differs from the "
+                         "environment's (only adding the VIO part v_t is supported)")
+    new = obs_layout.dim - old_dim
+    out = dict(payload)
+    for net in ("policy", "value"):
+        weights = dict(payload[net])
+        key = next(k for k in weights if k.endswith("0.weight"))
+        w = weights[key]
+        weights[key] = torch.cat([w, torch.zeros(w.shape[0], new, dtype=w.dtype)], dim=1)
+        out[net] = weights
+    out["obs_mean"] = torch.cat([payload["obs_mean"], torch.zeros(new,
+                                                                  dtype=payload["obs_mean"].dtype)])
+    out["obs_var"] = torch.cat([payload["obs_var"], torch.ones(new,
+                                                               dtype=payload["obs_var"].dtype)])
+    out["obs_layout"] = want
+    return out, slice(old_dim, obs_layout.dim)
+
+
 def plateaued(history: list[dict], window: int, tol: float) -> bool:
     """The stopping rule of ``plateau_iters``: the mean reward per step of the last
     ``window`` policy-training iterations at most ``tol`` above the ``window`` before."""
@@ -477,10 +514,9 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     stats = RunningStats(D)
     history: list[dict] = []
     start_iter, elapsed_before = 0, 0.0
+    fresh = None  # observation values the starting policy did not have
     if start_from is not None and not (resume and out.is_file()):
-        if start_from["obs_layout"] != obs_layout.describe():
-            raise ValueError("the starting policy's observation layout differs from the "
-                             "environment's")
+        start_from, fresh = widened(start_from, obs_layout)
         policy_net.mean.load_state_dict({k.split(".", 1)[1]: v
                                          for k, v in start_from["policy"].items()})
         value_net.load_state_dict(start_from["value"])
@@ -568,6 +604,10 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                 pi_loss_sum, clip_frac = policy_job() if train_pi else (0.0, 0.0)
             steps = len(minibatches)
             stats.update(obs_raw.astype(float))
+            if fresh is not None:  # new values: their statistics from their first samples
+                stats.mean[fresh] = obs_raw[:, fresh].mean(0)
+                stats.var[fresh] = obs_raw[:, fresh].var(0)
+                fresh = None
             episodes = [e for b in batches for e in b["episodes"]]
             terms = np.concatenate([b["terms"] for b in batches]).mean(0)
             it += 1

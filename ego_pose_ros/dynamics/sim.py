@@ -98,6 +98,16 @@ class SceneSim:
     def body_pos(self) -> np.ndarray:
         return self.data.xpos[self.layout.body_ids]
 
+    def head_camera_state(self) -> np.ndarray:
+        """(9,) the simulated head camera: position, optical axis (world) and linear velocity
+        (world; as MuJoCo last computed the velocities, at the start of the last physics
+        substep)."""
+        site = self.layout.head_camera_site
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+        return np.concatenate([self.data.site_xpos[site],
+                               self.data.site_xmat[site].reshape(3, 3)[:, 2], vel[3:]])
+
     def body_quat(self) -> np.ndarray:
         return self.data.xquat[self.layout.body_ids]
 

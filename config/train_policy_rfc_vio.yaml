@@ -1,0 +1,36 @@
+# ego_pose train-policy --config config/train_policy_rfc_vio.yaml \
+#     --init-from ego_pose_ros/checkpoints/policy_ours_rfc.pt
+# ours_rfc with VIO in its state (v_t, dynamics/observation.py: the VIO camera against the
+# simulated head camera), started from the ours_rfc run without it: the new inputs start
+# with zero weights (ppo.widened), so the run begins where that policy is. A run continues
+# with --resume.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+variant: ours_rfc
+seed: 0
+workers: 2
+samples_per_iter: 16384
+iterations: 3000
+max_minutes: 50.0
+epochs: 5
+minibatch: 4096
+gamma: 0.95
+lam: 0.95
+clip: 0.2
+policy_lr: 0.0001
+value_lr: 0.0003
+max_grad_norm: 1.0
+log_std: -2.3
+wrench_log_std: -0.7
+hidden: [300, 200]
+obs_clip: 5.0
+value_warmup_iters: 3
+horizon: 90
+kinematic_init_fraction: 0.5
+root_target: true
+vio_head: true
+max_root_error_m: 0.5
+failsafe_tilt_deg: 20.0
+failsafe_head_m: 0.5
+checkpoint_every: 10
+threads: 1
+parallel_update: true
