@@ -364,7 +364,8 @@ def _run(args: argparse.Namespace) -> int:
             print(json.dumps(finetune(args.bag or default_bag(), args.policy, policy,
                                       log=lambda *_: None)))
         result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
-                     policy=policy, record_features=args.record_features)
+                     policy=policy, record_features=args.record_features,
+                     namespace=args.namespace, domain=args.domain)
     except (RecordingError, RunError, ValueError) as exc:  # ValueError: CheckpointError
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -596,6 +597,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
                         "run with it")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
+    p.add_argument("--namespace",
+                   help="run every node in this ROS namespace (e.g. /wearer1; default: none)")
+    p.add_argument("--domain", type=int,
+                   help="ROS_DOMAIN_ID of the graph (default: a private one per run); graphs "
+                        "in different namespaces may share one")
     p.add_argument("--record-features", action="store_true",
                    help="also record the intermediate features /ego/flow and "
                         "/ego/kinematic/context (most of the recording's bytes)")

@@ -107,3 +107,35 @@ def test_as_fast_as_the_graph_keeps_up_drops_no_frame(tmp_path):
     assert {"bag_player", "camera_vio_node", "kinematic_node", "object_pose_node",
             "physics_policy_node", "recorder"} <= set(cpu)
     assert all(0 < t < summary["wall_s"] * 2 for t in cpu.values()), cpu
+
+
+def test_two_graphs_in_two_namespaces_share_a_domain_without_cross_talk(tmp_path):
+    """Two wearers on one ROS domain: each graph pushed into its own namespace (every topic
+    name is relative), each on its own sample; neither estimate holds the other's frames or
+    objects, and each recording is named as if alone."""
+    from ego_pose_ros.ros import recording as rec
+
+    exe = Path(sys.executable).parent / "ego_pose"
+    domain = R.next_domain()
+    samples = {"wearer1": SAMPLE.parent / "take_0000", "wearer2": SAMPLE}  # chair, box
+    procs = {ns: subprocess.Popen([str(exe), "run", "--bag", str(bag), "--out",
+                                   str(tmp_path / ns), "--rate", "0", "--no-video",
+                                   "--namespace", f"/{ns}", "--domain", str(domain)],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for ns, bag in samples.items()}
+    outs = {ns: p.communicate(timeout=600) for ns, p in procs.items()}
+    for ns, p in procs.items():
+        assert p.returncode == 0, outs[ns][1][-2000:]
+    objects = {"wearer1": "chair", "wearer2": "box"}
+    for ns, bag in samples.items():
+        topics = rec.list_topics(tmp_path / ns / "estimate.mcap")
+        assert all(t.startswith("/ego/") or t == "/diagnostics" for t in topics), topics
+        assert f"/ego/objects/{objects[ns]}/pose" in topics
+        other = objects["wearer2" if ns == "wearer1" else "wearer1"]
+        assert not any(other in t for t in topics), topics
+        table = json.loads((tmp_path / ns / "metrics.json").read_text())
+        for row in table.values():  # per action and overall
+            # every image of its own sample estimated once, and no other's
+            assert 0.98 * row["frames_in"] <= row["frames_out"] <= row["frames_in"], (ns, row)
+            assert row["fall_resets"] >= 0  # its own physics node's diagnostics were read
+    assert not leftover_nodes()

@@ -88,7 +88,8 @@ def executable(name: str) -> str:
 class Graph:
     """Child processes in their own process groups, always stopped and reaped."""
 
-    def __init__(self, domain: int, log_dir: Path):
+    def __init__(self, domain: int, log_dir: Path, namespace: str = "/"):
+        self.namespace = namespace
         self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
                         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
                         PATH=f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}")
@@ -113,6 +114,8 @@ class Graph:
     def start(self, name: str, *params: str) -> subprocess.Popen:
         log = open(self.log_dir / f"{name}.log", "w")
         self.logs[name] = log
+        if self.namespace not in ("", "/"):
+            params = (*params, "-r", f"__ns:={self.namespace}")
         args = [executable(name)] + (["--ros-args", *params] if params else [])
         proc = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
@@ -142,9 +145,26 @@ class Graph:
         return {n: self.stop(n) for n in order}
 
 
+def check_namespace(namespace: str | None) -> str:
+    """'/' for none; else an absolute ROS namespace ('wearer1' -> '/wearer1')."""
+    if not namespace or namespace == "/":
+        return "/"
+    ns = "/" + namespace.strip("/")
+    parts = ns[1:].split("/")
+    if not all(p and (p[0].isalpha() or p[0] == "_") and all(c.isalnum() or c == "_" for c in p)
+               for p in parts):
+        raise RunError(f"namespace must be ROS names separated by / (letters, digits, _; "
+                       f"not starting with a digit), found {namespace!r}")
+    return ns
+
+
 def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
               policy: str | None = None, in_flight: int = IN_FLIGHT,
-              record_features: bool = False) -> dict:
+              record_features: bool = False, namespace: str | None = None,
+              domain: int | None = None) -> dict:
+    """``namespace``: every node of the graph in it (``--ros-args -r __ns:=NS``, their topic
+    names being relative); ``domain``: the ROS_DOMAIN_ID (default: a private one per run),
+    so that graphs in different namespaces can share one."""
     from ego_pose_ros.ros.watch import GraphWatch
 
     bag = Path(bag)
@@ -157,9 +177,10 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     for stale in (estimate_dir, out / "estimate.partial"):
         if stale.exists():
             shutil.rmtree(stale)
-    domain = next_domain()
-    graph = Graph(domain, out)
-    watch = GraphWatch(domain)
+    namespace = check_namespace(namespace)
+    domain = next_domain() if domain is None else int(domain)
+    graph = Graph(domain, out, namespace)
+    watch = GraphWatch(domain, namespace)
     codes: dict[str, int] = {}
     t_start = time.monotonic()
     try:
@@ -174,12 +195,12 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
             else:
                 graph.start(name)
         missing = watch.wait_for(
-            publishers={"/ego/flow": 1, "/ego/kinematic/joint_states": 1,
-                        "/ego/pose/joint_states": 1},
-            subscribers={"/ego/flow": 1 + record_features, "/ego/kinematic/joint_states": 2,
-                         "/ego/kinematic/context": 1 + record_features,
-                         "/ego/pose/joint_states": 2,
-                         "/ego/head/pose": 2},
+            publishers={"ego/flow": 1, "ego/kinematic/joint_states": 1,
+                        "ego/pose/joint_states": 1},
+            subscribers={"ego/flow": 1 + record_features, "ego/kinematic/joint_states": 2,
+                         "ego/kinematic/context": 1 + record_features,
+                         "ego/pose/joint_states": 2,
+                         "ego/head/pose": 2},
             timeout=60.0, alive=lambda: not graph.dead())
         if missing:
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
@@ -360,15 +381,17 @@ def format_metrics(result: dict) -> str:
 
 def run(bag: Path | None, out: Path, rate: float, render: bool = True,
         policy: str | None = None, in_flight: int = IN_FLIGHT,
-        record_features: bool = False) -> dict:
+        record_features: bool = False, namespace: str | None = None,
+        domain: int | None = None) -> dict:
     """``policy``: the physics node's checkpoint (None: the shipped one); ``record_features``:
-    also record /ego/flow and /ego/kinematic/context."""
+    also record /ego/flow and /ego/kinematic/context; ``namespace``, ``domain``: see
+    :func:`run_graph`."""
     bag = Path(bag) if bag else default_bag()
     out = Path(out)
     if policy and not Path(policy).is_file():
         raise RunError(f"{policy}: no such policy checkpoint")
     live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight,
-                     record_features=record_features)
+                     record_features=record_features, namespace=namespace, domain=domain)
     result = evaluate_run(bag, out, live)
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
     write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))

@@ -30,6 +30,11 @@ Parameters:
 Transient-local topics (/take/info) are published first, before waiting: nodes that learn
 from them what to subscribe to (object names) can do so before the playback starts.
 
+Names: a recording holds names without a namespace (/camera/image_raw); the player publishes
+each, and subscribes to ``pace_topic``, relative to its own namespace (``--ros-args -r
+__ns:=/wearer1`` plays into /wearer1/camera/image_raw), as every node of the package names its
+topics, so that a graph pushed into a namespace stays whole. /clock stays global.
+
 Publishes: the recording's topics; /clock. The node exits with code 0 when the recording has
 played (never with loop), 2 when the recording cannot be read.
 """
@@ -49,7 +54,7 @@ from contextlib import ExitStack
 
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.recording import open_reader
-from ego_pose_ros.ros.node import PipelineNode, message_class
+from ego_pose_ros.ros.node import PipelineNode, message_class, relative
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import PipelineExecutor
 
@@ -101,7 +106,7 @@ class BagPlayer(PipelineNode):
         for c in self.connections:
             if c.topic not in self.publishers_:
                 self.publishers_[c.topic] = self.create_publisher(
-                    message_class(c.msgtype), c.topic,
+                    message_class(c.msgtype), relative(c.topic),
                     qos.for_topic(c.topic, self.params.reliable_sensors))
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) \
             if self.params.publish_clock else None
@@ -111,7 +116,8 @@ class BagPlayer(PipelineNode):
         self.pace_skips = 0
         if self.params.pace_topic:
             self.create_subscription(message_class(self.params.pace_type),  # counted only
-                                     self.params.pace_topic, self._on_output, qos.PIPELINE,
+                                     relative(self.params.pace_topic), self._on_output,
+                                     qos.PIPELINE,
                                      raw=True)
 
     def _on_output(self, _msg) -> None:

@@ -79,13 +79,13 @@ class CameraVioNode(PipelineNode):
         self.counts = {"images": 0, "published": 0, "skipped": 0, "malformed": 0,
                        "no_vio": 0}
         self.diag = Diagnostics(self)
-        self.flow_pub = self.create_publisher(Image, "/ego/flow", qos.PIPELINE)
-        self.head_pub = self.create_publisher(PoseStamped, "/ego/head/pose", qos.PIPELINE)
+        self.flow_pub = self.create_publisher(Image, "ego/flow", qos.PIPELINE)
+        self.head_pub = self.create_publisher(PoseStamped, "ego/head/pose", qos.PIPELINE)
         sensor = qos.REPLAY_SENSOR if self.params.reliable_input else qos.SENSOR
-        self.create_subscription(Image, "/camera/image_raw", self.on_image, sensor)
-        self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
+        self.create_subscription(Image, "camera/image_raw", self.on_image, sensor)
+        self.create_subscription(CompressedImage, "camera/image_raw/compressed",
                                  self.on_image, sensor)
-        self.create_subscription(Odometry, "/vio/odometry", self.on_vio, sensor)
+        self.create_subscription(Odometry, "vio/odometry", self.on_vio, sensor)
         self.create_timer(0.05, self.expire)
 
     def _malformed(self, what: str, exc: Exception) -> None:

@@ -81,14 +81,14 @@ class KinematicNode(PipelineNode):
         self.anchored = self.params.anchor == "vio"
         self.counts = {"flow": 0, "published": 0, "skipped": 0, "malformed": 0}
         self.diag = Diagnostics(self)
-        self.joints_pub = self.create_publisher(JointState, "/ego/kinematic/joint_states",
+        self.joints_pub = self.create_publisher(JointState, "ego/kinematic/joint_states",
                                                 qos.PIPELINE)
-        self.root_pub = self.create_publisher(PoseStamped, "/ego/kinematic/root", qos.PIPELINE)
-        self.context_pub = self.create_publisher(Image, "/ego/kinematic/context", qos.PIPELINE)
-        self.create_subscription(Image, "/ego/flow", self.on_flow, qos.PIPELINE)
+        self.root_pub = self.create_publisher(PoseStamped, "ego/kinematic/root", qos.PIPELINE)
+        self.context_pub = self.create_publisher(Image, "ego/kinematic/context", qos.PIPELINE)
+        self.create_subscription(Image, "ego/flow", self.on_flow, qos.PIPELINE)
         # the head pose places every frame (vio), or only the start (none: the subscription
         # goes once it has one)
-        self.head_sub = self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head,
+        self.head_sub = self.create_subscription(PoseStamped, "ego/head/pose", self.on_head,
                                                  qos.PIPELINE)
         self.get_logger().info("kinematic_node ready (PoseReg, "
                                f"{self.estimator.payload['step']} training steps)")

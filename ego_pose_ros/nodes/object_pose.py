@@ -71,14 +71,14 @@ class ObjectPoseNode(PipelineNode):
         self.diag = Diagnostics(self)
         if self.params.objects_file:
             self.set_objects(json.loads(Path(self.params.objects_file).read_text()))
-        self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
+        self.create_subscription(String, "take/info", self.on_info, qos.LATCHED)
         if not self.params.passthrough:
-            self.create_subscription(Image, "/camera/image_raw", self.on_image, qos.SENSOR)
-            self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
+            self.create_subscription(Image, "camera/image_raw", self.on_image, qos.SENSOR)
+            self.create_subscription(CompressedImage, "camera/image_raw/compressed",
                                      self.on_image, qos.SENSOR)
-            self.create_subscription(CameraInfo, "/camera/camera_info", self.on_camera,
+            self.create_subscription(CameraInfo, "camera/camera_info", self.on_camera,
                                      qos.SENSOR)
-            self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.PIPELINE)
+            self.create_subscription(PoseStamped, "ego/head/pose", self.on_head, qos.PIPELINE)
 
     def _warn(self, what: str, exc) -> None:
         self.counts["malformed"] += 1
@@ -96,11 +96,11 @@ class ObjectPoseNode(PipelineNode):
         self.estimator = MarkerPoseEstimator(models)
         self.tracker = ObjectTracker(models)
         for m in models:
-            topic = f"/ego/objects/{m.object_name}/pose"
+            topic = f"ego/objects/{m.object_name}/pose"
             self.pubs[m.object_name] = self.create_publisher(PoseStamped, topic, qos.PIPELINE)
             if self.params.passthrough:
                 self.create_subscription(
-                    PoseStamped, f"/gt/objects/{m.object_name}/pose",
+                    PoseStamped, f"gt/objects/{m.object_name}/pose",
                     lambda msg, name=m.object_name: self.pubs[name].publish(msg), qos.PIPELINE)
         self.get_logger().info(f"tracking {[m.object_name for m in models]}")
 

@@ -91,21 +91,21 @@ class PhysicsPolicyNode(PipelineNode):
         self.step_ms: list[float] = []
         self.diag = Diagnostics(self)
         self.diag.values.update({"mode": self.params.mode, "checkpoint": self.checkpoint})
-        self.joints_pub = self.create_publisher(JointState, "/ego/pose/joint_states", qos.PIPELINE)
-        self.root_pub = self.create_publisher(PoseStamped, "/ego/pose/root", qos.PIPELINE)
-        self.bodies_pub = self.create_publisher(PoseArray, "/ego/pose/bodies", qos.PIPELINE)
-        self.skeleton_pub = self.create_publisher(MarkerArray, "/ego/pose/skeleton",
+        self.joints_pub = self.create_publisher(JointState, "ego/pose/joint_states", qos.PIPELINE)
+        self.root_pub = self.create_publisher(PoseStamped, "ego/pose/root", qos.PIPELINE)
+        self.bodies_pub = self.create_publisher(PoseArray, "ego/pose/bodies", qos.PIPELINE)
+        self.skeleton_pub = self.create_publisher(MarkerArray, "ego/pose/skeleton",
                                                   qos.PIPELINE)
         self.sim_object_pubs: dict[str, object] = {}
         self.object_subs: dict[str, object] = {}  # until each object has its first estimate
-        self.create_subscription(JointState, "/ego/kinematic/joint_states", self.on_joints,
+        self.create_subscription(JointState, "ego/kinematic/joint_states", self.on_joints,
                                  qos.PIPELINE)
-        self.create_subscription(PoseStamped, "/ego/kinematic/root", self.on_root, qos.PIPELINE)
+        self.create_subscription(PoseStamped, "ego/kinematic/root", self.on_root, qos.PIPELINE)
         if self.needs_phi:
-            self.create_subscription(Image, "/ego/kinematic/context", self.on_context,
+            self.create_subscription(Image, "ego/kinematic/context", self.on_context,
                                      qos.PIPELINE)
-        self.create_subscription(PoseStamped, "/ego/head/pose", self.on_head, qos.PIPELINE)
-        self.create_subscription(String, "/take/info", self.on_info, qos.LATCHED)
+        self.create_subscription(PoseStamped, "ego/head/pose", self.on_head, qos.PIPELINE)
+        self.create_subscription(String, "take/info", self.on_info, qos.LATCHED)
         index = {int(b): i for i, b in enumerate(self.layout.body_ids)}
         # each body's parent among the published bodies (None for the root)
         self.bone_parents = [index.get(int(humanoid.body_parentid[b]))
@@ -125,10 +125,10 @@ class PhysicsPolicyNode(PipelineNode):
             return
         for obj in self.objects:
             self.object_subs[obj.name] = self.create_subscription(
-                PoseStamped, f"/ego/objects/{obj.name}/pose",
+                PoseStamped, f"ego/objects/{obj.name}/pose",
                 lambda m, n=obj.name: self.on_object(n, m), qos.PIPELINE)
             self.sim_object_pubs[obj.name] = self.create_publisher(
-                PoseStamped, f"/ego/sim/objects/{obj.name}/pose", qos.PIPELINE)
+                PoseStamped, f"ego/sim/objects/{obj.name}/pose", qos.PIPELINE)
 
     def on_object(self, name: str, msg: PoseStamped) -> None:
         if name in self.estimates:

@@ -12,9 +12,14 @@ The recording is written under ``<output>.partial`` and moved to ``output`` when
 stops: on SIGINT or SIGTERM (rclpy turns both into a shutdown) and when the graph around
 it crashes, every message received so far is in the closed, readable recording.
 
+Names: the recorder records the topics of its own namespace and writes them without it (in a
+graph pushed into /wearer1, /wearer1/ego/flow is recorded as /ego/flow), so that a
+recording reads the same whichever namespace it came from; ``topics`` names them so.
+
 Parameters:
   output (string, required)          the recording folder to create (must not exist)
-  topics (string, "/ego/*")          comma-separated names or name* prefixes
+  topics (string, "/ego/*")          comma-separated names or name* prefixes (without the
+                                     namespace)
   discovery_period_s (double, 0.5)   how often to look for new topics
 """
 
@@ -26,7 +31,7 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from ego_pose_ros.ros.node import PipelineNode, message_class
+from ego_pose_ros.ros.node import PipelineNode, message_class, without_namespace
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.recording import RecordingWriter, cdr_header_stamp, has_header
 from ego_pose_ros.ros.spin import spin_node
@@ -78,7 +83,9 @@ class Recorder(PipelineNode):
 
     def discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subscribed or not _matches(topic, self.patterns) or not types:
+            name = without_namespace(topic, self.get_namespace())
+            if topic in self.subscribed or name is None or not _matches(name, self.patterns) \
+                    or not types:
                 continue
             msgtype = types[0]
             try:
@@ -94,7 +101,7 @@ class Recorder(PipelineNode):
                                           f"ROS 2 Jazzy typestore")
                 self.subscribed[topic] = msgtype
                 continue
-            self.create_subscription(cls, topic, lambda raw, t=topic, mt=msgtype, h=stamped:
+            self.create_subscription(cls, topic, lambda raw, t=name, mt=msgtype, h=stamped:
                                      self.on_message(t, mt, raw, h), self._qos_for(topic),
                                      raw=True)
             self.subscribed[topic] = msgtype

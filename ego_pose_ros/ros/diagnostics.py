@@ -18,7 +18,9 @@ class Diagnostics:
         node.create_timer(period_s, self.publish)
 
     def publish(self) -> None:
-        status = DiagnosticStatus(level=self.level, name=self.node.get_name(),
+        # /diagnostics is the one global topic: the status names the node with its
+        # namespace, so that two namespaced graphs' reports stay apart
+        status = DiagnosticStatus(level=self.level, name=self.node.get_fully_qualified_name(),
                                   message=self.message, hardware_id="ego_pose_ros",
                                   values=[KeyValue(key=k, value=str(v))
                                           for k, v in self.values.items()])

@@ -35,6 +35,22 @@ def message_class(msgtype: str):
     return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
+def relative(topic: str) -> str:
+    """A topic name as a node of the package uses it: relative, so that it resolves in the
+    node's namespace ('/camera/image_raw' and 'camera/image_raw' both give the latter)."""
+    return topic.lstrip("/")
+
+
+def without_namespace(topic: str, namespace: str) -> str | None:
+    """A fully qualified topic name as it is named outside ``namespace`` (a recording's
+    name): '/wearer1/ego/flow' in '/wearer1' -> '/ego/flow'; None for a topic outside the
+    namespace. The root namespace '/' holds every topic."""
+    if namespace in ("", "/"):
+        return topic
+    prefix = namespace.rstrip("/") + "/"
+    return "/" + topic[len(prefix):] if topic.startswith(prefix) else None
+
+
 class PipelineNode(Node):
     def __init__(self, name: str, check_period_s: float | None = ENDPOINT_CHECK_PERIOD_S,
                  **kwargs):

@@ -13,27 +13,30 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CompressedImage, Image, JointState
 
 from ego_pose_ros.ros import qos
-from ego_pose_ros.ros.node import PipelineNode
+from ego_pose_ros.ros.node import PipelineNode, without_namespace
 from ego_pose_ros.ros.recording import cdr_header_stamp
 from ego_pose_ros.ros.spin import PipelineExecutor
 
 
 class GraphWatch:
-    def __init__(self, domain: int):
+    def __init__(self, domain: int, namespace: str = "/"):
+        """``namespace``: the graph's; its topics are watched there, and the diagnostics of
+        its nodes only, by node name."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = PipelineNode("ego_pose_run_watch", context=self.context)
+        self.node = PipelineNode("ego_pose_run_watch", context=self.context,
+                                 namespace=namespace)
         self.executor = PipelineExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.outputs: dict[int, float] = {}  # image stamp -> wall time of the estimate
         self.inputs: dict[int, float] = {}  # image stamp -> wall time the image arrived
         self.diagnostics: dict[str, dict] = {}
         # images and estimates only for their stamps: taken as CDR bytes, not deserialised
-        self.node.create_subscription(JointState, "/ego/pose/joint_states", self._on_pose,
+        self.node.create_subscription(JointState, "ego/pose/joint_states", self._on_pose,
                                       qos.RELIABLE, raw=True)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
-        for cls, topic in ((Image, "/camera/image_raw"),
-                           (CompressedImage, "/camera/image_raw/compressed")):
+        for cls, topic in ((Image, "camera/image_raw"),
+                           (CompressedImage, "camera/image_raw/compressed")):
             self.node.create_subscription(cls, topic, self._on_image, qos.SENSOR, raw=True)
 
     def _on_image(self, raw: bytes) -> None:
@@ -49,7 +52,9 @@ class GraphWatch:
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+            name = without_namespace(status.name, self.node.get_namespace())
+            if name is not None and name.count("/") == 1:  # a node of this namespace
+                self.diagnostics[name.lstrip("/")] = {kv.key: kv.value for kv in status.values}
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
