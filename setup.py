@@ -21,6 +21,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
         (f"share/{package_name}/config", glob("config/*.yaml")),
+        (f"share/{package_name}/launch", glob("launch/*.launch.py")),
         # Executables where `ros2 run ego_pose_ros <name>` looks. colcon puts the console
         # scripts there (setup.cfg); pip ignores setup.cfg's script dirs, so these small
         # wrappers are installed as data, which pip keeps executable.

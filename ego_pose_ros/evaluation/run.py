@@ -27,10 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ego_pose_ros import graph as G
 from ego_pose_ros.atomic import write_text_atomic
+from ego_pose_ros.graph import ESTIMATE_TOPICS, FEATURE_TOPICS, IN_FLIGHT  # noqa: F401
 from ego_pose_ros.ros import recording as rec
 
-NODES = ("camera_vio_node", "kinematic_node", "object_pose_node", "physics_policy_node")
+NODES = G.ESTIMATOR
 SAMPLE = Path("bags") / "samples" / "take_0000"
 
 
@@ -50,14 +52,6 @@ def default_bag() -> Path:
         raise RunError(f"no shipped sample found ({SAMPLE} in the checkout or the install)")
     return path
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
-# The graph is up when every subscription exists; each publisher then still has to match
-# its subscribers before the first message, which under load takes up to about a second.
-MATCH_DELAY_S = 1.5
-IN_FLIGHT = 2  # rate 0: images ahead of the graph's output
-ESTIMATE_TOPICS = ("/ego/head/*", "/ego/kinematic/joint_states", "/ego/kinematic/root",
-                   "/ego/objects/*", "/ego/pose/*", "/ego/sim/*", "/diagnostics")
-FEATURE_TOPICS = ("/ego/flow", "/ego/kinematic/context")
-
 
 class RunError(RuntimeError):
     pass
@@ -183,17 +177,12 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     watch = GraphWatch(domain, namespace)
     codes: dict[str, int] = {}
     t_start = time.monotonic()
+    # the graph launch/estimator.launch.py starts too (ego_pose_ros/graph.py): the recorder
+    # and the estimator first, the player once they are up
+    *nodes, play = G.graph(bag, policy, rate, estimate_dir, record_features, in_flight)
     try:
-        recorded = ESTIMATE_TOPICS + (FEATURE_TOPICS if record_features else ())
-        graph.start("recorder", "-p", f"output:={estimate_dir}", "-p",
-                    f"topics:={','.join(recorded)}")
-        for name in NODES:
-            if name == "physics_policy_node" and policy:
-                graph.start(name, "-p", f"checkpoint:={Path(policy).resolve()}")
-            elif name == "camera_vio_node":
-                graph.start(name, "-p", "reliable_input:=true")  # the player's replay link
-            else:
-                graph.start(name)
+        for spec in nodes:
+            graph.start(spec.name, *spec.ros_args())
         missing = watch.wait_for(
             publishers={"ego/flow": 1, "ego/kinematic/joint_states": 1,
                         "ego/pose/joint_states": 1},
@@ -205,15 +194,8 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         if missing:
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
                            f"logs in {out}")
-        inputs = [*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO]
-        pace = ["-p", "pace_topic:=/ego/pose/joint_states", "-p",
-                f"max_in_flight:={in_flight}"] if rate == 0.0 else []
         cpu_before = graph.cpu_seconds()  # start-up (imports, models) is not playback
-        player = graph.start("bag_player", *pace, "-p", f"bag:={bag}", "-p", f"rate:={rate}",
-                             "-p", "reliable_sensors:=true", "-p", "publish_clock:=false",
-                             "-p", f"topics:={','.join(t for t in inputs if t in topics)}",
-                             "-p", f"start_delay:={MATCH_DELAY_S}", "-p",
-                             f"wait_for_subscribers:={images[0]},{rec.VIO}")
+        player = graph.start(play.name, *play.ros_args())
         player_cpu = {}
         while player.poll() is None:
             watch.spin(0.05)

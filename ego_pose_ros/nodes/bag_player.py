@@ -23,7 +23,10 @@ Parameters:
                                 subscribers still match, reliable ones lose no frame
   publish_clock (bool, true)    publish /clock (rosgraph_msgs/Clock) with the bag time
   wait_for_subscribers (string, "")  comma-separated topics that must each have a
-                                subscriber before playing
+                                subscriber before playing (``topic:N``: N of them): the
+                                player's own topics, or any other of the graph (the
+                                estimator's, so that a graph started all at once, as a
+                                launch file does, loses no frame to a node still starting)
   wait_timeout_s (double, 30.0) how long to wait for them; then play anyway, with a warning
   start_delay (double, 0.5)     seconds to wait after that, for every publisher downstream
                                 to match its subscribers
@@ -137,18 +140,25 @@ class BagPlayer(PipelineNode):
                                           throttle_duration_sec=2.0)
                 deadline = time.monotonic() + self.params.pace_timeout_s
 
+    def subscriber_count(self, topic: str) -> int:
+        """Subscribers of a topic this player publishes (matched to its publisher), or of
+        any other topic of its namespace (on the graph)."""
+        if topic in self.publishers_:
+            return self.publishers_[topic].get_subscription_count()
+        return self.count_subscribers(relative(topic))
+
     def wait_for_subscribers(self) -> None:
-        wanted = [t.strip() for t in self.params.wait_for_subscribers.split(",") if t.strip()]
-        unknown = [t for t in wanted if t not in self.publishers_]
-        if unknown:
-            self.get_logger().warning(f"not in the recording, not waited for: {unknown}")
-        wanted = [t for t in wanted if t in self.publishers_]
+        wanted = {}
+        for item in (t.strip() for t in self.params.wait_for_subscribers.split(",")):
+            if item:
+                topic, _, count = item.partition(":")
+                wanted[topic] = int(count) if count.isdigit() else 1
         deadline = time.monotonic() + self.params.wait_timeout_s
         while wanted and time.monotonic() < deadline:
-            wanted = [t for t in wanted if self.publishers_[t].get_subscription_count() < 1]
+            wanted = {t: n for t, n in wanted.items() if self.subscriber_count(t) < n}
             time.sleep(0.05)
         if wanted:
-            self.get_logger().warning(f"no subscriber on {wanted} after "
+            self.get_logger().warning(f"too few subscribers on {sorted(wanted)} after "
                                       f"{self.params.wait_timeout_s} s: playing anyway")
 
     def publish_latched(self) -> None:
