@@ -1,6 +1,6 @@
 # ros2 run ego_pose_ros bag_player --ros-args --params-file config/bag_player.yaml
 # Parameters: ego_pose_ros/nodes/bag_player.py. Doubles need a decimal point.
-bag_player:
+/**/bag_player:
   ros__parameters:
     bag: bags/samples/take_0000
     rate: 1.0

@@ -1,6 +1,6 @@
 # ros2 run ego_pose_ros recorder --ros-args --params-file config/recorder.yaml \
 #     -p output:=out/my_recording        (a new folder; required)
-recorder:
+/**/recorder:
   ros__parameters:
     output: ""
     topics: /ego/*,/diagnostics

@@ -269,6 +269,23 @@ def _finetune_lambda(args: argparse.Namespace) -> int:
     return 0
 
 
+def _object_catalog(args: argparse.Namespace) -> int:
+    from ego_pose_ros.ros.recording import RecordingError
+    from ego_pose_ros.scene.catalog import catalog_from_recordings, write_catalog
+
+    try:
+        objects = catalog_from_recordings(args.bag)
+        write_catalog(args.out, objects, "# The object catalog (ego_pose_ros/scene/catalog.py): "
+                      "written by `ego_pose object-catalog`\n# from the /take/info of "
+                      + ", ".join(str(b) for b in args.bag) + ".")
+    except (ValueError, RecordingError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {len(objects)} objects to {args.out}: "
+          + ", ".join(f"{o['name']} ({o['kind']}, marker {o['marker_id']})" for o in objects))
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from ego_pose_ros.evaluation.bench import bench, format_report
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
@@ -365,7 +382,7 @@ def _run(args: argparse.Namespace) -> int:
                                       log=lambda *_: None)))
         result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
                      policy=policy, record_features=args.record_features,
-                     namespace=args.namespace, domain=args.domain)
+                     namespace=args.namespace, domain=args.domain, objects=args.objects)
     except (RecordingError, RunError, ValueError) as exc:  # ValueError: CheckpointError
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -499,6 +516,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_sweep_failsafe)
 
     p = verbs.add_parser(
+        "object-catalog", help="write an object catalog from recordings' /take/info",
+        description="The objects the recordings' /take/info describe (shapes, markers), "
+                    "without their poses, as the catalog object_pose_node and "
+                    "physics_policy_node read for live input (objects_file).")
+    p.add_argument("--bag", action="append", required=True,
+                   help="a recording (repeat for several)")
+    p.add_argument("--out", required=True, help="the catalog YAML to write")
+    p.set_defaults(func=_object_catalog)
+
+    p = verbs.add_parser(
         "finetune-lambda", help="measure lambda_t's velocity gap on a split",
         description="The gap between the regressor's head velocity and VIO's, "
                     "|h_lv_hat - h_lv|^2, over every frame of a split, per action: its "
@@ -597,6 +624,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
                         "run with it")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
+    p.add_argument("--objects", help="object catalog (YAML, e.g. config/objects.yaml) for a "
+                                     "recording without /take/info, as a live system has")
     p.add_argument("--namespace",
                    help="run every node in this ROS namespace (e.g. /wearer1; default: none)")
     p.add_argument("--domain", type=int,

@@ -39,3 +39,25 @@ def yaw_quat(yaw) -> np.ndarray:
     out = np.zeros(yaw.shape + (4,))
     out[..., 0], out[..., 3] = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
     return out
+
+
+def quat_mul(a, b) -> np.ndarray:
+    """(..., 4) the Hamilton product a * b (w x y z)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
+
+
+def compose(position, quat_wxyz, local_position, local_quat_wxyz):
+    """The pose (position, quaternion) of a frame given in another frame's coordinates
+    (``local_*``), that frame being at (``position``, ``quat_wxyz``) in the world."""
+    q = np.asarray(quat_wxyz, float)
+    t = np.concatenate([np.zeros(np.shape(local_position)[:-1] + (1,)),
+                        np.asarray(local_position, float)], axis=-1)
+    conj = q * np.array([1.0, -1.0, -1.0, -1.0])
+    rotated = quat_mul(quat_mul(q, t), conj)[..., 1:]
+    return np.asarray(position, float) + rotated, quat_mul(q, local_quat_wxyz)

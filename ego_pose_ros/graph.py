@@ -52,9 +52,11 @@ def format_value(value) -> str:
     return str(value)
 
 
-def estimator(policy: str | Path | None = None, replay: bool = True) -> list[NodeSpec]:
+def estimator(policy: str | Path | None = None, replay: bool = True,
+              objects: str | Path | None = None) -> list[NodeSpec]:
     """The four estimator nodes. ``policy``: the physics node's checkpoint (None: the
-    shipped one); ``replay``: fed by bag_player's reliable link, not a live camera."""
+    shipped one); ``replay``: fed by bag_player's reliable link, not a live camera;
+    ``objects``: the object catalog (scene/catalog.py) for input without /take/info."""
     out = []
     for name in ESTIMATOR:
         params: dict = {}
@@ -62,6 +64,8 @@ def estimator(policy: str | Path | None = None, replay: bool = True) -> list[Nod
             params["reliable_input"] = True  # the player's replay link
         if name == "physics_policy_node" and policy:
             params["checkpoint"] = str(Path(policy).resolve())
+        if name in ("object_pose_node", "physics_policy_node") and objects:
+            params["objects_file"] = str(Path(objects).resolve())
         out.append(NodeSpec(name, params))
     return out
 
@@ -99,14 +103,14 @@ def player(bag: str | Path, bag_topics: dict[str, str], rate: float = 1.0,
 
 def graph(bag: str | Path | None = None, policy: str | Path | None = None, rate: float = 1.0,
           record: str | Path | None = None, record_features: bool = False,
-          in_flight: int = IN_FLIGHT) -> list[NodeSpec]:
+          in_flight: int = IN_FLIGHT, objects: str | Path | None = None) -> list[NodeSpec]:
     """The whole graph: the recorder (with ``record``), the estimator, and the player (with
     ``bag``; none: live, the estimator on the sensor-data QoS of a camera driver and a VIO
-    node)."""
+    node). ``objects``: the object catalog, where no /take/info describes the objects."""
     from ego_pose_ros.ros import recording as rec
 
     out = [recorder(record, record_features)] if record else []
-    out += estimator(policy, replay=bag is not None)
+    out += estimator(policy, replay=bag is not None, objects=objects)
     if bag is not None:
         out.append(player(bag, rec.list_topics(bag), rate, in_flight, record is not None,
                           record_features))

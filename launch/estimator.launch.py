@@ -1,5 +1,5 @@
 """ros2 launch ego_pose_ros estimator.launch.py [bag:=PATH] [namespace:=NS] [policy:=CKPT]
-                                             [rate:=R] [record:=DIR]
+                                             [rate:=R] [record:=DIR] [objects:=YAML]
 
 The estimator's graph (ego_pose_ros/graph.py, the description `ego_pose run` starts too):
 camera_vio_node, kinematic_node, object_pose_node and physics_policy_node; with ``bag``, a
@@ -7,7 +7,8 @@ bag_player replaying that recording (rate 0: as fast as the graph keeps up); wit
 the estimator on the sensor-data QoS of a camera driver and a VIO node. ``record``: a recorder
 writing the estimates to that folder (it must not exist). ``namespace``: every node in it
 (their topic names are relative). ``policy``: the physics node's checkpoint (default: the
-shipped one).
+shipped one). ``objects``: the object catalog (config/objects.yaml) where no /take/info
+describes the objects, as on a live headset.
 """
 
 from launch import LaunchDescription
@@ -23,6 +24,7 @@ ARGUMENTS = {
     "policy": ("", "physics policy checkpoint (empty: the shipped one)"),
     "rate": ("1.0", "playback rate of the recording (0: as fast as the graph keeps up)"),
     "record": ("", "folder to record the estimates to (empty: no recording)"),
+    "objects": ("", "object catalog YAML, for input without /take/info (empty: none)"),
 }
 
 
@@ -32,7 +34,8 @@ def nodes(context):
 
     namespace = arg("namespace").strip("/")
     specs = graph(bag=arg("bag") or None, policy=arg("policy") or None,
-                  rate=float(arg("rate")), record=arg("record") or None)
+                  rate=float(arg("rate")), record=arg("record") or None,
+                  objects=arg("objects") or None)
     return [Node(package="ego_pose_ros", executable=spec.name, name=spec.name,
                  namespace=f"/{namespace}" if namespace else None,
                  parameters=[spec.parameters], remappings=list(spec.remappings),

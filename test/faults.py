@@ -110,3 +110,10 @@ def truncated(src: Path, dst: Path) -> Path:
     data = mcap.read_bytes()
     mcap.write_bytes(data[:len(data) // 2])
     return dst
+
+
+def as_live(src: Path, dst: Path) -> Path:
+    """What a live headset publishes: the camera and VIO only (no /take/info, no /gt/*)."""
+    def edit(topic, msgtype, stamp, raw, k):
+        return [] if topic == "/take/info" or topic.startswith("/gt/") else [(stamp, raw)]
+    return copy_recording(src, dst, edit)

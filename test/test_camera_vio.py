@@ -19,9 +19,17 @@ from graph import Listener, spin_until, start, stop, wait_exit  # noqa: E402
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0002"
 
 
-def test_flow_and_head_pose_for_every_image_at_its_stamp():
+# the camera 5 cm left of and 10 cm above the VIO body frame, turned 30 deg about its z
+TURN = np.radians(30.0)
+EXTRINSIC = (0.0, 0.05, 0.1, float(np.cos(TURN / 2)), 0.0, 0.0, float(np.sin(TURN / 2)))
+
+
+@pytest.mark.parametrize("extrinsic", [None, EXTRINSIC], ids=["vio_is_the_camera", "extrinsic"])
+def test_flow_and_head_pose_for_every_image_at_its_stamp(extrinsic):
+    from ego_pose_ros.geometry import compose
+
     truth = read_recording(SAMPLE, images=False)
-    domain = 21
+    domain = 21 if extrinsic is None else 22
     listener = Listener(domain)
     node, executor = listener.node, listener.executor
     flows, heads = {}, {}
@@ -31,7 +39,10 @@ def test_flow_and_head_pose_for_every_image_at_its_stamp():
         convert.stamp_to_ns(m.header.stamp), convert.pose_to_arrays(m.pose)), qos.PIPELINE)
     # the replay link (as `ego_pose run` starts them): a best-effort one may drop frames on
     # a loaded machine, which a clean-clone CI run saw (170 of 180)
-    cam = start("camera_vio_node", domain, "-p", "reliable_input:=true")
+    params = ["-p", "reliable_input:=true"]
+    if extrinsic is not None:
+        params += ["-p", f"camera_from_vio:=[{', '.join(map(str, extrinsic))}]"]
+    cam = start("camera_vio_node", domain, *params)
     player = None
     try:
         spin_until(executor, lambda: node.count_publishers("/ego/flow") > 0, 20,
@@ -56,7 +67,12 @@ def test_flow_and_head_pose_for_every_image_at_its_stamp():
     k = n // 2
     stamp = int(truth.image_stamps_ns[k])
     assert stamp in heads
-    np.testing.assert_allclose(heads[stamp][0], truth.vio_position[k], atol=1e-9)
-    np.testing.assert_allclose(heads[stamp][1], truth.vio_quat_wxyz[k], atol=1e-9)
+    want = (truth.vio_position[k], truth.vio_quat_wxyz[k])
+    if extrinsic is not None:  # VIO's pose composed with the camera's place in its frame
+        want = compose(*want, extrinsic[:3], extrinsic[3:])
+        assert np.linalg.norm(want[0] - truth.vio_position[k]) == pytest.approx(
+            np.hypot(0.05, 0.1))
+    np.testing.assert_allclose(heads[stamp][0], want[0], atol=1e-9)
+    np.testing.assert_allclose(heads[stamp][1], want[1], atol=1e-9)
     grid = flows[max(flows)]
     assert grid.shape == (30, 40, 2) and np.isfinite(grid).all() and np.abs(grid).max() > 0

@@ -139,3 +139,23 @@ def test_two_graphs_in_two_namespaces_share_a_domain_without_cross_talk(tmp_path
             assert 0.98 * row["frames_in"] <= row["frames_out"] <= row["frames_in"], (ns, row)
             assert row["fall_resets"] >= 0  # its own physics node's diagnostics were read
     assert not leftover_nodes()
+
+
+def test_a_live_stream_with_the_object_catalog(tmp_path):
+    """A recording stripped to what a live headset sends (camera, VIO: no /take/info, no
+    ground truth), replayed with the object catalog: the estimates come for almost every
+    frame and the chair is found and simulated."""
+    from ego_pose_ros.ros import recording as rec
+    from faults import as_live
+
+    live = as_live(SAMPLE.parent / "take_0000", tmp_path / "live")
+    assert not any(t == rec.TAKE_INFO or t.startswith("/gt/") for t in rec.list_topics(live))
+    catalog = Path(__file__).resolve().parents[1] / "config" / "objects.yaml"
+    summary = R.run(live, tmp_path / "out", rate=0.0, render=False, objects=str(catalog))
+    assert summary["frames_out"] >= 0.95 * summary["frames_in"], summary
+    topics = rec.list_topics(tmp_path / "out" / "estimate.mcap")
+    assert "/ego/objects/chair/pose" in topics and "/ego/sim/objects/chair/pose" in topics
+    with pytest.raises(ValueError, match="expected a list of objects"):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("objects: 3\n")
+        R.run(live, tmp_path / "out2", rate=0.0, render=False, objects=str(bad))

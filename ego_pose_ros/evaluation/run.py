@@ -155,7 +155,7 @@ def check_namespace(namespace: str | None) -> str:
 def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
               policy: str | None = None, in_flight: int = IN_FLIGHT,
               record_features: bool = False, namespace: str | None = None,
-              domain: int | None = None) -> dict:
+              domain: int | None = None, objects: str | Path | None = None) -> dict:
     """``namespace``: every node of the graph in it (``--ros-args -r __ns:=NS``, their topic
     names being relative); ``domain``: the ROS_DOMAIN_ID (default: a private one per run),
     so that graphs in different namespaces can share one."""
@@ -179,7 +179,8 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     t_start = time.monotonic()
     # the graph launch/estimator.launch.py starts too (ego_pose_ros/graph.py): the recorder
     # and the estimator first, the player once they are up
-    *nodes, play = G.graph(bag, policy, rate, estimate_dir, record_features, in_flight)
+    *nodes, play = G.graph(bag, policy, rate, estimate_dir, record_features, in_flight,
+                           objects)
     try:
         for spec in nodes:
             graph.start(spec.name, *spec.ros_args())
@@ -364,7 +365,7 @@ def format_metrics(result: dict) -> str:
 def run(bag: Path | None, out: Path, rate: float, render: bool = True,
         policy: str | None = None, in_flight: int = IN_FLIGHT,
         record_features: bool = False, namespace: str | None = None,
-        domain: int | None = None) -> dict:
+        domain: int | None = None, objects: str | Path | None = None) -> dict:
     """``policy``: the physics node's checkpoint (None: the shipped one); ``record_features``:
     also record /ego/flow and /ego/kinematic/context; ``namespace``, ``domain``: see
     :func:`run_graph`."""
@@ -372,8 +373,13 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
     out = Path(out)
     if policy and not Path(policy).is_file():
         raise RunError(f"{policy}: no such policy checkpoint")
+    if objects:
+        from ego_pose_ros.scene.catalog import load_catalog
+
+        load_catalog(objects)  # a CatalogError (a ValueError) says what is wrong, up front
     live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight,
-                     record_features=record_features, namespace=namespace, domain=domain)
+                     record_features=record_features, namespace=namespace, domain=domain,
+                     objects=objects)
     result = evaluate_run(bag, out, live)
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
     write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))

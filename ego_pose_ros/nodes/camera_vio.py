@@ -20,6 +20,11 @@ Parameters:
                               sensor-data QoS: for replaying a recording with a player that
                               publishes reliable (``ego_pose run``), so no frame is lost;
                               a best-effort camera driver does not match it
+  camera_from_vio (double[7], identity)  the camera's optical frame in the frame VIO
+                              reports (x y z in m, then qw qx qy qz): VIO systems report
+                              their IMU or body frame; the head pose published is VIO's pose
+                              composed with it. Identity: VIO reports the camera itself (as
+                              the recordings do)
   threads (int, 1)            OpenCV threads (decoding and flow of one small image: one is
                               fastest, docs/PERFORMANCE.md)
 Images are processed in stamp order; an image older than the last one processed, or one
@@ -39,6 +44,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CompressedImage, Image
 
+from ego_pose_ros.geometry import compose
 from ego_pose_ros.kinematic.flow import FlowExtractor
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
@@ -55,8 +61,14 @@ class Params:
     vio_wait_s: float = 0.5
     reliable_input: bool = False
     threads: int = 1
+    camera_from_vio: tuple = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
 
     def validate(self) -> str | None:
+        x = self.camera_from_vio
+        if len(x) != 7 or not all(isinstance(v, (int, float)) and np.isfinite(v) for v in x) \
+                or np.linalg.norm(x[3:]) < 1e-6:
+            return (f"camera_from_vio must be 7 finite numbers, x y z (m) and a non-zero "
+                    f"quaternion qw qx qy qz, found {list(x)}")
         if self.threads < 1:
             return f"threads must be >= 1, found {self.threads}"
         if self.flow_cell < 1:
@@ -73,6 +85,8 @@ class CameraVioNode(PipelineNode):
         self.params = declare(self, Params)
         cv2.setNumThreads(self.params.threads)
         self.flow = FlowExtractor(self.params.flow_cell)
+        x = np.asarray(self.params.camera_from_vio, float)
+        self.extrinsic = (x[:3], x[3:] / np.linalg.norm(x[3:]))  # the camera in VIO's frame
         self.vio = PoseBuffer()
         self.waiting: deque = deque()  # (stamp_ns, frame_id, rgb) waiting for their VIO
         self.last_image_ns = -1
@@ -162,7 +176,8 @@ class CameraVioNode(PipelineNode):
         self.last_image_ns = stamp
         self.flow_pub.publish(convert.array_to_float_image(grid.transpose(1, 2, 0), stamp,
                                                            frame_id))
-        self.head_pub.publish(convert.pose_stamped(pose[0], pose[1], stamp, "world"))
+        position, quat = compose(pose[0], pose[1], self.extrinsic[0], self.extrinsic[1])
+        self.head_pub.publish(convert.pose_stamped(position, quat, stamp, "world"))
         self.counts["published"] += 1
 
 

@@ -5,7 +5,7 @@ Subscribes:
   /camera/camera_info  [sensor-data QoS]
   /ego/head/pose (geometry_msgs/PoseStamped: the camera pose at each image stamp, world)
   /take/info (std_msgs/String, transient-local): the objects and their markers (size, place
-      on the object); or the ``objects_file`` parameter (a JSON list of the same objects)
+      on the object); or, live, the ``objects_file`` catalog (scene/catalog.py)
   /gt/objects/<name>/pose, only with ``passthrough``
 Publishes, stamped with the image's stamp  [reliable]:
   /ego/objects/<name>/pose (geometry_msgs/PoseStamped, world): detected markers -> PnP ->
@@ -14,7 +14,9 @@ Publishes, stamped with the image's stamp  [reliable]:
   /diagnostics
 Parameters:
   passthrough (bool, false)  republish the recording's object poses instead of detecting
-  objects_file (string, "")  JSON objects, for recordings without /take/info
+  objects_file (string, "")  the object catalog (YAML, scene/catalog.py: config/objects.yaml),
+                             for live input without /take/info: its objects are tracked
+                             from the start and /take/info is not needed
   threads (int, 1)           OpenCV threads (decoding and marker detection in one small
                              image: one is fastest, docs/PERFORMANCE.md)
 """
@@ -36,6 +38,7 @@ from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
+from ego_pose_ros.scene.catalog import load_catalog
 from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
 
@@ -69,8 +72,8 @@ class ObjectPoseNode(PipelineNode):
         self.pubs: dict[str, object] = {}
         self.counts = {"images": 0, "detections": 0, "published": 0, "malformed": 0}
         self.diag = Diagnostics(self)
-        if self.params.objects_file:
-            self.set_objects(json.loads(Path(self.params.objects_file).read_text()))
+        if self.params.objects_file:  # a CatalogError stops the node (exit 2) naming why
+            self.set_objects(load_catalog(self.params.objects_file))
         self.create_subscription(String, "take/info", self.on_info, qos.LATCHED)
         if not self.params.passthrough:
             self.create_subscription(Image, "camera/image_raw", self.on_image, qos.SENSOR)

@@ -19,6 +19,8 @@ Parameters:
   mode (string, "policy")  policy: the residual policy of ``checkpoint`` on the kinematic pose;
       zero_residual: plain PD tracking of the kinematic pose (the baseline)
   checkpoint (string, "")  policy checkpoint; empty: the shipped one
+  objects_file (string, "")  the object catalog (YAML, scene/catalog.py), for live input
+      without /take/info: the objects' shapes from the start
 Per kinematic frame: one control step of the simulation (dynamics/policy.py, PolicyRunner).
 Objects enter the simulation where the estimator first puts them (an object's pose
 subscription is dropped then). A fall (head below 0.6 m or pelvis below 0.3 m) or the
@@ -33,6 +35,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
@@ -49,6 +52,7 @@ from ego_pose_ros.ros.diagnostics import Diagnostics
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
+from ego_pose_ros.scene.catalog import load_catalog
 from ego_pose_ros.scene.objects import SceneObject
 
 MODES = ("policy", "zero_residual")
@@ -59,10 +63,13 @@ PENDING = 30
 class Params:
     mode: str = "policy"
     checkpoint: str = ""
+    objects_file: str = ""
 
     def validate(self) -> str | None:
         if self.mode not in MODES:
             return f"mode must be one of {MODES}, found {self.mode!r}"
+        if self.objects_file and not Path(self.objects_file).is_file():
+            return f"objects_file {self.objects_file!r} does not exist"
         return None
 
 
@@ -106,6 +113,8 @@ class PhysicsPolicyNode(PipelineNode):
                                      qos.PIPELINE)
         self.create_subscription(PoseStamped, "ego/head/pose", self.on_head, qos.PIPELINE)
         self.create_subscription(String, "take/info", self.on_info, qos.LATCHED)
+        if self.params.objects_file:  # a CatalogError stops the node (exit 2) naming why
+            self.set_objects(load_catalog(self.params.objects_file))
         index = {int(b): i for i, b in enumerate(self.layout.body_ids)}
         # each body's parent among the published bodies (None for the root)
         self.bone_parents = [index.get(int(humanoid.body_parentid[b]))
@@ -119,10 +128,16 @@ class PhysicsPolicyNode(PipelineNode):
             return
         try:
             described = json.loads(msg.data).get("objects", [])
-            self.objects = [SceneObject.from_description(d) for d in described]
+            self.set_objects(described)
         except (ValueError, AttributeError) as exc:
             self.get_logger().warning(f"unreadable /take/info, simulating no objects: {exc}")
-            return
+
+    def set_objects(self, described: list[dict]) -> None:
+        """The objects to simulate (from /take/info or the catalog), each entering the
+        simulation where the estimator first puts it."""
+        objects = [SceneObject.from_description({"position": [0.0, 0.0, 0.0], "yaw": 0.0,
+                                                 **d}) for d in described]
+        self.objects = objects
         for obj in self.objects:
             self.object_subs[obj.name] = self.create_subscription(
                 PoseStamped, f"ego/objects/{obj.name}/pose",
