@@ -368,7 +368,7 @@ def _evaluate_kinematic(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ego_pose_ros.evaluation.run import RunError, format_metrics, run
+    from ego_pose_ros.evaluation.run import RunError, format_metrics, parse_size, run
     from ego_pose_ros.ros.recording import RecordingError
 
     try:
@@ -382,7 +382,8 @@ def _run(args: argparse.Namespace) -> int:
                                       log=lambda *_: None)))
         result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
                      policy=policy, record_features=args.record_features,
-                     namespace=args.namespace, domain=args.domain, objects=args.objects)
+                     namespace=args.namespace, domain=args.domain, objects=args.objects,
+                     video_size=parse_size(args.size))
     except (RecordingError, RunError, ValueError) as exc:  # ValueError: CheckpointError
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -624,6 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
                         "run with it")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
+    p.add_argument("--size", default="1280x480",
+                   help="estimate.mp4's size, WIDTHxHEIGHT: two panels side by side "
+                        "(default 1280x480)")
     p.add_argument("--objects", help="object catalog (YAML, e.g. config/objects.yaml) for a "
                                      "recording without /take/info, as a live system has")
     p.add_argument("--namespace",

@@ -80,8 +80,15 @@ def test_metrics_json_and_video(result):
 
     reader = imageio_ffmpeg.read_frames(str(out / "estimate.mp4"))
     meta = next(reader)
-    assert meta["size"] == (640, 240)
-    assert sum(1 for _ in reader) == summary["frames_out"]
+    assert meta["size"] == R.VIDEO_SIZE == (1280, 480)
+    first = np.frombuffer(next(reader), np.uint8).reshape(480, 1280, 3)
+    band = first[:60, :640]  # each panel's label: white text on a dark band
+    assert np.median(band) < 60 and (band > 200).all(axis=2).sum() > 200
+    assert 1 + sum(1 for _ in reader) == summary["frames_out"]
+    assert R.parse_size("1920x720") == (1920, 720)
+    for bad in ("1280", "100x100", "1282x480"):
+        with pytest.raises(R.RunError, match="--size"):
+            R.parse_size(bad)
 
 
 def test_run_refuses_a_missing_policy(tmp_path):

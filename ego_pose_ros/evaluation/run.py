@@ -302,9 +302,42 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     return result
 
 
-def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
-                      height: int = 240) -> int:
-    """Estimate (left) beside ground truth (right), third-person camera following the truth."""
+VIDEO_SIZE = (1280, 480)  # the whole video: two panels side by side
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'1280x480' -> (1280, 480): an even width (two panels) of at least 320, height >= 120."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise RunError(f"--size must be WIDTHxHEIGHT in pixels (e.g. 1280x480), found "
+                       f"{text!r}") from None
+    if w < 320 or h < 120 or w % 4:
+        raise RunError(f"--size must be at least 320x120 with a width divisible by 4 (two "
+                       f"panels of even width), found {text!r}")
+    return w, h
+
+
+def _label(image: np.ndarray, lines: list[str]) -> np.ndarray:
+    """Text in the top-left corner on a dark band, sized to the panel."""
+    import cv2
+
+    scale = max(0.5, image.shape[0] / 600.0)
+    thick = max(1, int(round(2 * scale)))
+    step = int(32 * scale)
+    cv2.rectangle(image, (0, 0), (image.shape[1], step * len(lines) + int(10 * scale)),
+                  (20, 20, 20), -1)
+    for i, text in enumerate(lines):
+        cv2.putText(image, text, (int(10 * scale), step * (i + 1)), cv2.FONT_HERSHEY_SIMPLEX,
+                    scale * 0.8, (255, 255, 255), thick, cv2.LINE_AA)
+    return image
+
+
+def render_comparison(path: Path, bag: Path, result: dict,
+                      size: tuple[int, int] = VIDEO_SIZE) -> int:
+    """Estimate (left) beside ground truth (right), third-person camera following the truth,
+    the objects where each simulation has them; each panel labelled (what it is, the frame,
+    the time)."""
     import mujoco
 
     from ego_pose_ros.evaluation.video import write_video
@@ -319,15 +352,23 @@ def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
     data = mujoco.MjData(scene)
     index = {s: i for i, s in enumerate(info.gt_stamps_ns.tolist())}
     scene.geom_rgba[scene.geom("ceiling").id, 3] = 0.0  # seen from above
+    scene.vis.global_.offwidth = max(scene.vis.global_.offwidth, size[0] // 2)
+    scene.vis.global_.offheight = max(scene.vis.global_.offheight, size[1])
+
+    width, height = size[0] // 2, size[1]
+    mode = result.get("mode", "policy")
+    titles = (f"estimate ({'physics policy' if mode == 'policy' else mode})", "ground truth")
 
     def frames():
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.distance, cam.elevation, cam.azimuth = 4.0, -20.0, 135.0
         with mujoco.Renderer(scene, height=height, width=width) as renderer:
-            for stamp, est, gt in zip(result["stamps"], result["est_qpos"], result["gt_qpos"]):
+            t0 = result["stamps"][0] if result["stamps"] else 0
+            for k, (stamp, est, gt) in enumerate(zip(result["stamps"], result["est_qpos"],
+                                                     result["gt_qpos"])):
                 images = []
-                for q in (est, gt):
+                for title, q in zip(titles, (est, gt)):
                     data.qpos[:len(q)] = q
                     for name, adr in layout_objects.free_qpos.items():
                         o = info.objects[name]
@@ -338,7 +379,8 @@ def render_comparison(path: Path, bag: Path, result: dict, width: int = 320,
                     cam.lookat[:] = [gt[0], gt[1], 0.9]
                     cam.azimuth = float(np.degrees(np.arctan2(gt[1], gt[0])))
                     renderer.update_scene(data, cam)
-                    images.append(renderer.render())
+                    images.append(_label(renderer.render().copy(), [
+                        title, f"frame {k}  t {(stamp - t0) / 1e9:5.2f} s"]))
                 yield np.concatenate(images, axis=1)
 
     return write_video(path, frames(), 30.0, (2 * width, height))
@@ -365,7 +407,8 @@ def format_metrics(result: dict) -> str:
 def run(bag: Path | None, out: Path, rate: float, render: bool = True,
         policy: str | None = None, in_flight: int = IN_FLIGHT,
         record_features: bool = False, namespace: str | None = None,
-        domain: int | None = None, objects: str | Path | None = None) -> dict:
+        domain: int | None = None, objects: str | Path | None = None,
+        video_size: tuple[int, int] = VIDEO_SIZE) -> dict:
     """``policy``: the physics node's checkpoint (None: the shipped one); ``record_features``:
     also record /ego/flow and /ego/kinematic/context; ``namespace``, ``domain``: see
     :func:`run_graph`."""
@@ -384,5 +427,5 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
     write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))
     if render and "metrics" in result:
-        render_comparison(out / "estimate.mp4", bag, result)
+        render_comparison(out / "estimate.mp4", bag, result, video_size)
     return summary
