@@ -2,14 +2,15 @@
 #     --init-from ego_pose_ros/checkpoints/policy_ours_rfc_imitation.pt
 # (ours with implicit residual force control on the root: dynamics/action.py), started from
 # the imitation run's networks (config/train_policy_imitation.yaml). A run continues with
-# --resume.
+# --resume: the shipped checkpoint is two segments, 35 minutes (max_minutes 35.0), then
+# --resume to 110 minutes in all.
 # Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
 variant: ours_rfc
 seed: 0
 workers: 2
 samples_per_iter: 16384
 iterations: 3000
-max_minutes: 35.0
+max_minutes: 110.0
 epochs: 5
 minibatch: 4096
 gamma: 0.95

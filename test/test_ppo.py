@@ -282,3 +282,12 @@ def test_a_run_with_vio_in_the_state_starts_from_a_run_without(sample_refs, layo
     assert not np.allclose(b["obs_var"][la.dim:].numpy(), 1.0)
     with pytest.raises(ValueError, match="observation layout differs"):
         ppo.widened(b, la)  # a part cannot be dropped
+
+
+def test_a_checkpoint_from_before_the_vio_part_starts_a_run_as_it_is(layout):
+    """The shipped policies' layouts have no vio_head key: they start a run without v_t
+    unchanged (fine-tuning does)."""
+    payload = pol.load(pol.DEFAULT_CHECKPOINT, layout.joint_names)
+    assert "vio_head" not in payload["obs_layout"]
+    same, fresh = ppo.widened(payload, pol.obs_layout_from(payload))
+    assert same is payload and fresh is None

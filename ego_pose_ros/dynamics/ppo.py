@@ -356,7 +356,7 @@ def widened(payload: dict, obs_layout) -> tuple[dict, slice | None]:
     starting policy's observation is a prefix), the payload with both networks' first layers
     given zero weights for the new values (the start behaves exactly as the starting policy)
     and placeholder statistics for them, and the slice of the new values."""
-    have = payload["obs_layout"]
+    have = {"vio_head": False, **payload["obs_layout"]}  # checkpoints from before v_t
     want = obs_layout.describe()
     if have == want:
         return payload, None
