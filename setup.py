@@ -46,6 +46,7 @@ setup(
         "matplotlib>=3.8",
         "gymnasium>=1.0",
         "threadpoolctl>=3.1",
+        "foxglove-sdk>=0.30",
     ],
     zip_safe=False,
     maintainer="ego_pose_ros developers",
@@ -53,7 +54,7 @@ setup(
     description="Online egocentric 3D full-body pose and object interaction with a "
                 "MuJoCo-simulated humanoid, as ROS 2 nodes.",
     license="MIT",
-    extras_require={"test": ["pytest>=8"]},
+    extras_require={"test": ["pytest>=8", "websockets>=12"]},
     entry_points={
         "console_scripts": [
             "ego_pose = ego_pose_ros.cli:main",

@@ -383,7 +383,7 @@ def _run(args: argparse.Namespace) -> int:
         result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
                      policy=policy, record_features=args.record_features,
                      namespace=args.namespace, domain=args.domain, objects=args.objects,
-                     video_size=parse_size(args.size))
+                     video_size=parse_size(args.size), foxglove=args.foxglove)
     except (RecordingError, RunError, ValueError) as exc:  # ValueError: CheckpointError
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -625,6 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
                         "run with it")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                   help="serve the running estimate live to Foxglove on ws://127.0.0.1:PORT "
+                        "(default port 8765; docs/foxglove_layout.json lays out the panels)")
     p.add_argument("--size", default="1280x480",
                    help="estimate.mp4's size, WIDTHxHEIGHT: two panels side by side "
                         "(default 1280x480)")

@@ -155,10 +155,13 @@ def check_namespace(namespace: str | None) -> str:
 def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
               policy: str | None = None, in_flight: int = IN_FLIGHT,
               record_features: bool = False, namespace: str | None = None,
-              domain: int | None = None, objects: str | Path | None = None) -> dict:
+              domain: int | None = None, objects: str | Path | None = None,
+              foxglove: int | None = None, log=print) -> dict:
     """``namespace``: every node of the graph in it (``--ros-args -r __ns:=NS``, their topic
     names being relative); ``domain``: the ROS_DOMAIN_ID (default: a private one per run),
-    so that graphs in different namespaces can share one."""
+    so that graphs in different namespaces can share one; ``foxglove``: serve the estimate
+    live on a Foxglove WebSocket server on this loopback port (ros/foxglove_live.py; 0: any
+    free one)."""
     from ego_pose_ros.ros.watch import GraphWatch
 
     bag = Path(bag)
@@ -175,6 +178,16 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     domain = next_domain() if domain is None else int(domain)
     graph = Graph(domain, out, namespace)
     watch = GraphWatch(domain, namespace)
+    live = None
+    if foxglove is not None:
+        from ego_pose_ros.ros.foxglove_live import FoxgloveLive
+
+        try:
+            live = FoxgloveLive(watch.node, int(foxglove))
+        except Exception as exc:  # a port in use, or no foxglove-sdk: say so, stop nothing
+            watch.close()
+            raise RunError(f"cannot serve Foxglove on port {foxglove}: {exc}") from exc
+        log(f"Foxglove: open {live.url} (Open connection > Foxglove WebSocket)")
     codes: dict[str, int] = {}
     t_start = time.monotonic()
     # the graph launch/estimator.launch.py starts too (ego_pose_ros/graph.py): the recorder
@@ -218,6 +231,9 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         cpu = {n: round(t - cpu_before.get(n, 0.0), 3) for n, t in cpu_after.items()}
     finally:
         codes = graph.stop_all()
+        if live is not None:
+            forwarded = dict(live.forwarded)
+            live.close()
         watch.close()
     wall = time.monotonic() - t_start
     mcap = estimate_dir / "estimate.mcap"
@@ -232,7 +248,8 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     if len(out_stamps) > 10:
         wall_span = watch.outputs[out_stamps[-1]] - watch.outputs[out_stamps[0]]
         realtime_factor = (out_stamps[-1] - out_stamps[0]) / 1e9 / max(wall_span, 1e-9)
-    return {"codes": codes, "diagnostics": diagnostics, "wall_s": wall,
+    extra = {"foxglove": {"url": live.url, "forwarded": forwarded}} if live is not None else {}
+    return {**extra, "codes": codes, "diagnostics": diagnostics, "wall_s": wall,
             "frames_out_live": len(watch.outputs), "latency_ms": latency,
             "realtime_factor": realtime_factor, "cpu_s": cpu}
 
@@ -276,6 +293,8 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
         result["realtime_factor"] = round(run["realtime_factor"], 2)
     if run.get("cpu_s"):
         result["cpu_s"] = run["cpu_s"]  # per process, from the playback's start to its end
+    if run.get("foxglove"):
+        result["foxglove"] = run["foxglove"]  # the live server and what it forwarded
     if not len(truth.gt_stamps_ns):
         return result  # no ground truth: nothing to score
     order = [truth.joint_names.index(n) for n in layout.joint_names]
@@ -408,7 +427,7 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
         policy: str | None = None, in_flight: int = IN_FLIGHT,
         record_features: bool = False, namespace: str | None = None,
         domain: int | None = None, objects: str | Path | None = None,
-        video_size: tuple[int, int] = VIDEO_SIZE) -> dict:
+        video_size: tuple[int, int] = VIDEO_SIZE, foxglove: int | None = None) -> dict:
     """``policy``: the physics node's checkpoint (None: the shipped one); ``record_features``:
     also record /ego/flow and /ego/kinematic/context; ``namespace``, ``domain``: see
     :func:`run_graph`."""
@@ -422,7 +441,7 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
         load_catalog(objects)  # a CatalogError (a ValueError) says what is wrong, up front
     live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight,
                      record_features=record_features, namespace=namespace, domain=domain,
-                     objects=objects)
+                     objects=objects, foxglove=foxglove)
     result = evaluate_run(bag, out, live)
     summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
     write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))
