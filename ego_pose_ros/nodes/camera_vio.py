@@ -8,7 +8,7 @@ Subscribes (sensor-data QoS):
   one CameraInfo per image only cost the node CPU)
 Publishes, stamped with the image's stamp:
   /ego/flow (sensor_msgs/Image 32FC2: flow from the previous image, pixels, on a grid of
-            flow_cell x flow_cell pixel cells; frame head_camera)  [sensor-data QoS]
+            flow_cell x flow_cell pixel cells; frame head_camera)  [reliable]
   /ego/head/pose (geometry_msgs/PoseStamped: the VIO camera pose at the image time, world,
             ROS optical axes)  [reliable]
   /diagnostics

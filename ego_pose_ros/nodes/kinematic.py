@@ -1,7 +1,7 @@
 """kinematic_node: optical flow -> the kinematic pose (PoseReg), frame by frame.
 
 Subscribes:
-  /ego/flow (sensor_msgs/Image 32FC2, from camera_vio_node)  [sensor-data QoS]
+  /ego/flow (sensor_msgs/Image 32FC2, from camera_vio_node)  [reliable]
   /ego/head/pose (geometry_msgs/PoseStamped, world)  [reliable]: the VIO camera pose of each
       image (camera_vio_node, the flow's stamp). With ``anchor`` vio every frame's pose is
       placed on it (humanoid/placement.py: turned about the vertical and moved so that its
