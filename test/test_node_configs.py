@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from graph import start, stop, wait_exit
+from graph import Listener, start, stop, wait_exit
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 NODES = ["camera_vio_node", "kinematic_node", "object_pose_node", "physics_policy_node"]
@@ -15,12 +15,22 @@ NODES = ["camera_vio_node", "kinematic_node", "object_pose_node", "physics_polic
 
 @pytest.mark.parametrize("node", NODES)
 def test_node_runs_on_its_config(node):
-    proc = start(node, 71 + NODES.index(node), "--params-file", str(CONFIG / f"{node}.yaml"))
-    try:
-        with pytest.raises(subprocess.TimeoutExpired):  # still running: it took its file
-            proc.wait(timeout=6)
-    finally:
-        code, err = stop(proc)
+    """The node comes up on its file (its first /diagnostics report), and stops cleanly on
+    SIGINT once up (a loaded machine takes more than a few seconds to import torch)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    domain = 71 + NODES.index(node)
+    seen = []
+    with Listener(domain) as listener:
+        listener.subscribe(DiagnosticArray, "/diagnostics",
+                           lambda m: seen.extend(s.name for s in m.status), 10)
+        proc = start(node, domain, "--params-file", str(CONFIG / f"{node}.yaml"))
+        try:
+            listener.spin_until(lambda: f"/{node}" in seen or proc.poll() is not None, 90,
+                                f"{node}'s first /diagnostics")
+            assert proc.poll() is None  # still running: it took its file
+        finally:
+            code, err = stop(proc)
     assert code == 0, err
 
 

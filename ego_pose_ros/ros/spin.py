@@ -18,6 +18,7 @@ test/test_executor.py checks the semantics it keeps.
 from __future__ import annotations
 
 import inspect
+import signal
 import sys
 import time
 from collections import deque
@@ -29,7 +30,10 @@ from rclpy.executors import (ExternalShutdownException, SingleThreadedExecutor,
 from rclpy.exceptions import InvalidHandle
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import timeout_sec_to_nsec
+
+MAX_WAIT_S = 0.5  # the longest one wait blocks before the context is checked again
 
 
 class _Plan:
@@ -97,7 +101,11 @@ class PipelineExecutor(SingleThreadedExecutor):
                 if not self._plan.simple:
                     self._general = True
                     return super()._spin_once_impl(timeout_sec, wait_condition)
-            left = -1.0 if deadline is None else max(0.0, deadline - time.monotonic())
+            # never wait unbounded: a SIGINT that shuts the context down while the wait has
+            # begun can leave rcl_wait with nothing to wake it (a node started, told to stop
+            # at once, hung there in about half the tries); each return re-checks the context
+            left = MAX_WAIT_S if deadline is None else min(MAX_WAIT_S,
+                                                           max(0.0, deadline - time.monotonic()))
             self._wait(self._plan, left)
             if deadline is not None and time.monotonic() >= deadline:
                 break
@@ -173,8 +181,14 @@ def spin_node(make: Callable[[], Node], name: str, argv: list[str] | None = None
     """Create the node, spin it on a PipelineExecutor until SIGINT or SIGTERM, and shut
     down; 0 on a normal stop, 2 (with the reason on stderr) when it cannot start or fails.
     ``on_stop(node)`` runs before the node is destroyed, however it stopped (the recorder
-    closes its recording there)."""
-    rclpy.init(args=argv)
+    closes its recording there).
+
+    SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (Python's own handlers;
+    rclpy's are not installed): a node told to stop while idle in a wait hung in about half
+    the tries under rclpy's handlers, in rcl_wait, where the wait's bounded timeout
+    (MAX_WAIT_S) now brings the interrupt within half a second."""
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         node = make()
@@ -187,9 +201,15 @@ def spin_node(make: Callable[[], Node], name: str, argv: list[str] | None = None
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
     finally:
+        for sig, handler in previous.items():  # a second signal now stops the clean-up
+            signal.signal(sig, handler)
         if node is not None:
             if on_stop is not None:
                 on_stop(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
