@@ -371,6 +371,8 @@ def _run(args: argparse.Namespace) -> int:
     from ego_pose_ros.evaluation.run import RunError, format_metrics, parse_size, run
     from ego_pose_ros.ros.recording import RecordingError
 
+    if args.live:
+        return _run_live(args)
     try:
         policy = args.policy
         if args.finetune:
@@ -394,6 +396,28 @@ def _run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}/estimate.mcap, {args.out}/metrics.json"
           + ("" if args.no_video else f", {args.out}/estimate.mp4"))
     return 0 if result["frames_out"] > 0 else 1
+
+
+def _run_live(args: argparse.Namespace) -> int:
+    from ego_pose_ros.evaluation.run import RunError, run_live
+
+    if args.bag or args.finetune:
+        print("error: --live takes no --bag or --finetune (it estimates from live input)",
+              file=sys.stderr)
+        return 2
+    try:
+        summary = run_live(Path(args.out), args.policy, args.objects, args.record,
+                           args.namespace, args.domain, args.foxglove, args.seconds,
+                           log=lambda *a, **k: print(*a, **k))
+    except (RunError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted while the graph came up: every node was stopped", file=sys.stderr)
+        return 130
+    print(f"live: {summary['frames_out_live']} frames estimated; wrote {args.out}/live.json"
+          + (f", {summary['recording']}" if summary.get("recording") else ""))
+    return 1 if summary["dead"] else 0
 
 
 def _policy_on_split(p: argparse.ArgumentParser, default_policy: str, default_split: str):
@@ -625,6 +649,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
                         "run with it")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
+    p.add_argument("--live", action="store_true",
+                   help="estimate from live input (a camera driver and a VIO node on camera/* "
+                        "and vio/odometry) until Ctrl-C, instead of replaying a recording")
+    p.add_argument("--record", action="store_true",
+                   help="with --live: record the estimates to OUT/estimate.mcap")
+    p.add_argument("--seconds", type=float,
+                   help="with --live: stop after this long (default: at Ctrl-C or SIGTERM)")
     p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                    help="serve the running estimate live to Foxglove on ws://127.0.0.1:PORT "
                         "(default port 8765; docs/foxglove_layout.json lays out the panels)")

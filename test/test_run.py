@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -166,3 +167,48 @@ def test_a_live_stream_with_the_object_catalog(tmp_path):
         bad = tmp_path / "bad.yaml"
         bad.write_text("objects: 3\n")
         R.run(live, tmp_path / "out2", rate=0.0, render=False, objects=str(bad))
+
+
+def test_live_mode_estimates_a_headset_stream_until_ctrl_c(tmp_path):
+    """`ego_pose run --live`: the estimator alone, waiting for a headset; a player plays what
+    a headset sends (camera and VIO, best effort as a driver publishes; no /take/info, no
+    ground truth) into its domain; Ctrl-C stops it with the recording closed."""
+    import signal
+
+    from ego_pose_ros.ros import recording as rec
+    from faults import as_live
+    from graph import start, wait_exit
+
+    live = as_live(SAMPLE.parent / "take_0000", tmp_path / "live")
+    catalog = Path(__file__).resolve().parents[1] / "config" / "objects.yaml"
+    domain = R.next_domain()
+    exe = Path(sys.executable).parent / "ego_pose"
+    run = subprocess.Popen([str(exe), "run", "--live", "--record", "--objects", str(catalog),
+                            "--domain", str(domain), "--out", str(tmp_path / "out")],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in run.stdout:
+            if "the graph is up" in line:
+                break
+        assert run.poll() is None, run.stderr.read()
+        player = start("bag_player", domain, "-p", f"bag:={live}", "-p", "rate:=1.0",
+                       "-p", "publish_clock:=false", "-p", "start_delay:=1.0", "-p",
+                       "wait_for_subscribers:=/camera/image_raw/compressed,/vio/odometry")
+        code, err = wait_exit(player, 120)
+        assert code == 0, err
+        time.sleep(2.0)  # the last frames through the graph
+    finally:
+        run.send_signal(signal.SIGINT)
+        out, err = run.communicate(timeout=60)
+    assert run.returncode == 0, err[-2000:]
+    summary = json.loads((tmp_path / "out" / "live.json").read_text())
+    assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
+    frames = len(rec.read_recording(live, images=False).image_stamps_ns)
+    counts: dict[str, int] = {}
+    estimate = tmp_path / "out" / "estimate.mcap"
+    for topic, _, _ in rec.iter_messages(estimate, ["/ego/pose/joint_states",
+                                                    "/ego/objects/chair/pose"]):
+        counts[topic] = counts.get(topic, 0) + 1
+    assert counts["/ego/pose/joint_states"] >= 0.9 * frames, (counts, frames)
+    assert counts.get("/ego/objects/chair/pose", 0) > 0
+    assert not leftover_nodes()

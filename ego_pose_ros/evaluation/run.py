@@ -337,21 +337,6 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _label(image: np.ndarray, lines: list[str]) -> np.ndarray:
-    """Text in the top-left corner on a dark band, sized to the panel."""
-    import cv2
-
-    scale = max(0.5, image.shape[0] / 600.0)
-    thick = max(1, int(round(2 * scale)))
-    step = int(32 * scale)
-    cv2.rectangle(image, (0, 0), (image.shape[1], step * len(lines) + int(10 * scale)),
-                  (20, 20, 20), -1)
-    for i, text in enumerate(lines):
-        cv2.putText(image, text, (int(10 * scale), step * (i + 1)), cv2.FONT_HERSHEY_SIMPLEX,
-                    scale * 0.8, (255, 255, 255), thick, cv2.LINE_AA)
-    return image
-
-
 def render_comparison(path: Path, bag: Path, result: dict,
                       size: tuple[int, int] = VIDEO_SIZE) -> int:
     """Estimate (left) beside ground truth (right), third-person camera following the truth,
@@ -359,7 +344,7 @@ def render_comparison(path: Path, bag: Path, result: dict,
     the time)."""
     import mujoco
 
-    from ego_pose_ros.evaluation.video import write_video
+    from ego_pose_ros.evaluation.video import label_panel, write_video
     from ego_pose_ros.humanoid.layout import JointLayout
     from ego_pose_ros.scene.assemble import build_scene
     from ego_pose_ros.scene.objects import SceneObject
@@ -398,7 +383,7 @@ def render_comparison(path: Path, bag: Path, result: dict,
                     cam.lookat[:] = [gt[0], gt[1], 0.9]
                     cam.azimuth = float(np.degrees(np.arctan2(gt[1], gt[0])))
                     renderer.update_scene(data, cam)
-                    images.append(_label(renderer.render().copy(), [
+                    images.append(label_panel(renderer.render().copy(), [
                         title, f"frame {k}  t {(stamp - t0) / 1e9:5.2f} s"]))
                 yield np.concatenate(images, axis=1)
 
@@ -447,4 +432,89 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
     write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))
     if render and "metrics" in result:
         render_comparison(out / "estimate.mp4", bag, result, video_size)
+    return summary
+
+
+def run_live(out: Path, policy: str | None = None, objects: str | Path | None = None,
+             record: bool = False, namespace: str | None = None, domain: int | None = None,
+             foxglove: int | None = None, seconds: float | None = None, log=print) -> dict:
+    """``ego_pose run --live``: the estimator alone on live input (a camera driver and a VIO
+    node publishing camera/* and vio/odometry with sensor-data QoS in ``namespace``), with
+    the recorder when ``record`` (OUT/estimate.mcap), until Ctrl-C or SIGTERM (or
+    ``seconds``), then every node stopped and the recording closed. Returns, and writes to
+    OUT/live.json, what came through: frames estimated, latency, the nodes' diagnostics."""
+    from ego_pose_ros.ros.watch import GraphWatch
+
+    out = Path(out)
+    if policy and not Path(policy).is_file():
+        raise RunError(f"{policy}: no such policy checkpoint")
+    if objects:
+        from ego_pose_ros.scene.catalog import load_catalog
+
+        load_catalog(objects)
+    out.mkdir(parents=True, exist_ok=True)
+    estimate_dir = out / "estimate"
+    for stale in (estimate_dir, out / "estimate.partial"):
+        if stale.exists():
+            shutil.rmtree(stale)
+    namespace = check_namespace(namespace)
+    domain = next_domain() if domain is None else int(domain)
+    graph = Graph(domain, out, namespace)
+    watch = GraphWatch(domain, namespace)
+    fox = None
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C
+    t0 = time.monotonic()
+    try:
+        if foxglove is not None:
+            from ego_pose_ros.ros.foxglove_live import FoxgloveLive
+
+            fox = FoxgloveLive(watch.node, int(foxglove))
+            log(f"Foxglove: open {fox.url}")
+        for spec in G.graph(None, policy, record=estimate_dir if record else None,
+                            objects=objects):
+            graph.start(spec.name, *spec.ros_args())
+        missing = watch.wait_for(
+            publishers={"ego/flow": 1, "ego/kinematic/joint_states": 1,
+                        "ego/pose/joint_states": 1},
+            subscribers={"ego/flow": 1, "ego/kinematic/joint_states": 1 + record,
+                         "ego/head/pose": 3 + record, "ego/pose/joint_states": 1 + record},
+            timeout=60.0, alive=lambda: not graph.dead())
+        if missing:
+            raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
+                           f"logs in {out}")
+        log(f"live: the graph is up in {namespace} on ROS_DOMAIN_ID {domain}, waiting for "
+            f"camera/* and vio/odometry; Ctrl-C stops it", flush=True)
+        shown = time.monotonic()
+        try:
+            while not graph.dead() and (seconds is None or time.monotonic() - t0 < seconds):
+                watch.spin(0.2)
+                if time.monotonic() - shown > 10.0:
+                    shown = time.monotonic()
+                    physics = watch.diagnostics.get("physics_policy_node", {})
+                    log(f"live: {len(watch.outputs)} frames estimated, "
+                        f"{physics.get('fall_resets', '?')} falls, "
+                        f"{physics.get('failsafe_resets', '?')} fail-safe resets", flush=True)
+        except KeyboardInterrupt:
+            log("live: stopping", flush=True)
+        dead = graph.dead()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        codes = graph.stop_all()
+        if fox is not None:
+            fox.close()
+        watch.close()
+    latency = np.array(watch.latencies_ms())
+    summary = {"frames_out_live": len(watch.outputs), "exit_codes": codes,
+               "dead": dead, "wall_s": round(time.monotonic() - t0, 2),
+               "latency_ms_p50": round(float(np.percentile(latency, 50)), 2)
+               if latency.size else None,
+               "latency_ms_p95": round(float(np.percentile(latency, 95)), 2)
+               if latency.size else None,
+               "diagnostics": dict(watch.diagnostics)}
+    mcap = estimate_dir / "estimate.mcap"
+    if record and mcap.is_file():
+        os.replace(mcap, out / "estimate.mcap")
+        shutil.rmtree(estimate_dir, ignore_errors=True)
+        summary["recording"] = str(out / "estimate.mcap")
+    write_text_atomic(out / "live.json", json.dumps(summary, indent=1))
     return summary

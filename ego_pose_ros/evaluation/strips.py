@@ -14,20 +14,11 @@ import mujoco
 import numpy as np
 
 from ego_pose_ros.atomic import replacing
-from ego_pose_ros.evaluation.video import write_video
+from ego_pose_ros.evaluation.video import label_panel, write_video
 from ego_pose_ros.scene.assemble import build_scene
 from ego_pose_ros.scene.objects import SceneObject
 
 PANEL = (256, 192)  # width, height of one method's view (multiples of 16, for H.264)
-
-
-def _label(image: np.ndarray, text: str) -> np.ndarray:
-    out = np.ascontiguousarray(image)
-    cv2.putText(out, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 2,
-                cv2.LINE_AA)
-    cv2.putText(out, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (20, 20, 20), 1,
-                cv2.LINE_AA)
-    return out
 
 
 def render_methods(objects: list[SceneObject], qpos: dict[str, np.ndarray], nq: int,
@@ -71,12 +62,12 @@ def write_comparison(video: str | Path, strip: str | Path, objects: list[SceneOb
     fps = fps / stride
     names = list(frames)
     T = min(len(f) for f in frames.values())
-    video_frames = (np.concatenate([_label(frames[n][t], n) for n in names], axis=1)
+    video_frames = (np.concatenate([label_panel(frames[n][t], [n]) for n in names], axis=1)
                     for t in range(T))
     w, h = PANEL
     write_video(video, video_frames, fps, (w * len(names), h))
     picks = np.linspace(0, T - 1, columns).round().astype(int)
-    rows = [np.concatenate([_label(frames[n][t], f"{n} t={t / fps:.1f}s") for t in picks],
+    rows = [np.concatenate([label_panel(frames[n][t], [f"{n} t={t / fps:.1f}s"]) for t in picks],
                            axis=1) for n in names]
     image = np.concatenate(rows, axis=0)
     strip = Path(strip)

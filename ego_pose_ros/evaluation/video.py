@@ -47,3 +47,20 @@ def render_motion(path: str | Path, model: mujoco.MjModel, qpos: np.ndarray, fps
                   width: int = 320, height: int = 240, camera: str = "third_person") -> int:
     return write_video(path, render_frames(model, qpos, camera, width, height), fps,
                        (width, height))
+
+
+def label_panel(image: np.ndarray, lines: list[str]) -> np.ndarray:
+    """White text in the top-left corner of a rendered panel, on a dark band across it, sized
+    to the panel (legible at any size; every video and strip of the package labels so)."""
+    import cv2
+
+    image = np.ascontiguousarray(image)
+    scale = max(0.5, image.shape[0] / 600.0)
+    thick = max(1, int(round(2 * scale)))
+    step = int(32 * scale)
+    cv2.rectangle(image, (0, 0), (image.shape[1], step * len(lines) + int(10 * scale)),
+                  (20, 20, 20), -1)
+    for i, text in enumerate(lines):
+        cv2.putText(image, text, (int(10 * scale), step * (i + 1)), cv2.FONT_HERSHEY_SIMPLEX,
+                    scale * 0.8, (255, 255, 255), thick, cv2.LINE_AA)
+    return image
