@@ -68,6 +68,8 @@ class Params:
     def validate(self) -> str | None:
         if self.mode not in MODES:
             return f"mode must be one of {MODES}, found {self.mode!r}"
+        if self.checkpoint and not Path(self.checkpoint).is_file():
+            return f"no such policy checkpoint: checkpoint {self.checkpoint!r}"
         if self.objects_file and not Path(self.objects_file).is_file():
             return f"objects_file {self.objects_file!r} does not exist"
         return None
