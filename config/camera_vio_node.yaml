@@ -8,3 +8,6 @@
     threads: 1
     # the camera's optical frame in the frame VIO reports: x y z (m), qw qx qy qz
     camera_from_vio: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    # an image stamped more than this after the latest VIO (or VIO this far after the
+    # previous VIO) is skipped as mis-stamped (s)
+    max_stamp_lead_s: 10.0

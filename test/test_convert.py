@@ -43,7 +43,7 @@ def test_compressed_images_decode():
     rgb = RNG.integers(0, 256, (24, 32, 3), dtype=np.uint8)
     png = CompressedImage(format="png", data=cv2.imencode(".png", rgb[:, :, ::-1])[1].tobytes())
     np.testing.assert_array_equal(C.image_to_rgb(roundtrip(png)), rgb)
-    with pytest.raises(C.ConversionError, match="could not decode 3 bytes"):
+    with pytest.raises(C.ConversionError, match="found 3 bytes of format .jpeg. that are neither"):
         C.image_to_rgb(CompressedImage(format="jpeg", data=b"abc"))
 
 

@@ -27,9 +27,15 @@ Parameters:
                               the recordings do)
   threads (int, 1)            OpenCV threads (decoding and flow of one small image: one is
                               fastest, docs/PERFORMANCE.md)
+  max_stamp_lead_s (float, 10.0)  an image stamped more than this after the latest VIO, or
+                              a VIO message this far after the previous one, is skipped as
+                              mis-stamped
 Images are processed in stamp order; an image older than the last one processed, or one
-whose VIO never arrives, is skipped with a warning. A malformed message is counted, logged
-and skipped; the node keeps running.
+whose VIO never arrives, is skipped with a warning. A malformed message (one that does not
+decode, a size other than the stream's first image, more than MAX_IMAGE_SIDE pixels a side,
+a non-unit quaternion, a stamp too far ahead) is counted, logged and skipped; the node keeps
+running. VIO that goes back in time for RESYNC_AFTER messages in a row (a restarted VIO
+system) is followed from there. At most MAX_WAITING images wait for their VIO.
 """
 
 from __future__ import annotations
@@ -47,11 +53,14 @@ from sensor_msgs.msg import CompressedImage, Image
 from ego_pose_ros.geometry import compose
 from ego_pose_ros.kinematic.flow import FlowExtractor
 from ego_pose_ros.ros import convert, qos
-from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
+from ego_pose_ros.ros.diagnostics import Diagnostics
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.ros.sync import PoseBuffer
+
+MAX_WAITING = 64  # images waiting for their VIO (2 s at 30 Hz); the oldest goes first
+RESYNC_AFTER = 30  # VIO messages older than the latest, in a row, before the buffer restarts
 
 
 @dataclass(frozen=True)
@@ -62,6 +71,7 @@ class Params:
     reliable_input: bool = False
     threads: int = 1
     camera_from_vio: tuple = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    max_stamp_lead_s: float = 10.0
 
     def validate(self) -> str | None:
         x = self.camera_from_vio
@@ -73,6 +83,8 @@ class Params:
             return f"threads must be >= 1, found {self.threads}"
         if self.flow_cell < 1:
             return f"flow_cell must be >= 1 pixel, found {self.flow_cell}"
+        if self.max_stamp_lead_s <= 0.0:
+            return f"max_stamp_lead_s must be > 0, found {self.max_stamp_lead_s}"
         if self.max_vio_gap_s <= 0.0 or self.vio_wait_s < 0.0:
             return (f"max_vio_gap_s must be > 0 and vio_wait_s >= 0, found "
                     f"{self.max_vio_gap_s} and {self.vio_wait_s}")
@@ -90,6 +102,8 @@ class CameraVioNode(PipelineNode):
         self.vio = PoseBuffer()
         self.waiting: deque = deque()  # (stamp_ns, frame_id, rgb) waiting for their VIO
         self.last_image_ns = -1
+        self.image_shape: tuple | None = None  # the stream's, from its first image
+        self.vio_behind = 0  # VIO messages in a row older than the latest
         self.counts = {"images": 0, "published": 0, "skipped": 0, "malformed": 0,
                        "no_vio": 0}
         self.diag = Diagnostics(self)
@@ -104,9 +118,7 @@ class CameraVioNode(PipelineNode):
 
     def _malformed(self, what: str, exc: Exception) -> None:
         self.counts["malformed"] += 1
-        self.diag.level, self.diag.message = WARN, f"malformed {what}"
-        self.get_logger().warning(f"skipping a malformed {what}: {exc}",
-                                  throttle_duration_sec=2.0)
+        self.diag.skipped(what, exc)
 
     def on_vio(self, msg: Odometry) -> None:
         try:
@@ -114,10 +126,25 @@ class CameraVioNode(PipelineNode):
         except convert.ConversionError as exc:
             self._malformed("VIO odometry", exc)
             return
-        if not self.vio.add(convert.stamp_to_ns(msg.header.stamp), odo["position"],
-                            odo["quat_wxyz"]):
-            self.get_logger().warning("VIO stamp not after the previous one: ignored",
-                                      throttle_duration_sec=2.0)
+        stamp, latest = convert.stamp_to_ns(msg.header.stamp), self.vio.latest_ns
+        lead = int(self.params.max_stamp_lead_s * 1e9)
+        if latest is not None and stamp > latest + lead:
+            self._malformed("VIO odometry", ValueError(
+                f"stamp {stamp} is {(stamp - latest) / 1e9:.1f} s after the previous VIO "
+                f"({latest}), more than max_stamp_lead_s"))
+            return
+        if not self.vio.add(stamp, odo["position"], odo["quat_wxyz"]):
+            self.vio_behind += 1
+            if self.vio_behind < RESYNC_AFTER:
+                self.get_logger().warning("VIO stamp not after the previous one: ignored",
+                                          throttle_duration_sec=2.0)
+                return
+            self.get_logger().warning(f"VIO went back in time for {RESYNC_AFTER} messages "
+                                      f"(to {stamp}, from {latest}): following it from here")
+            self.vio = PoseBuffer()
+            self.vio.add(stamp, odo["position"], odo["quat_wxyz"])
+            self.last_image_ns = -1
+        self.vio_behind = 0
         self.drain()
 
     def on_image(self, msg) -> None:
@@ -127,7 +154,21 @@ class CameraVioNode(PipelineNode):
         except convert.ConversionError as exc:
             self._malformed("image", exc)
             return
+        if self.image_shape is None:
+            self.image_shape = rgb.shape
+        elif rgb.shape != self.image_shape:
+            h, w = self.image_shape[:2]
+            self._malformed("image", ValueError(
+                f"expected {w} x {h} (the stream's first image), found {rgb.shape[1]} x "
+                f"{rgb.shape[0]}"))
+            return
         stamp = convert.stamp_to_ns(msg.header.stamp)
+        latest = self.vio.latest_ns
+        if latest is not None and stamp > latest + int(self.params.max_stamp_lead_s * 1e9):
+            self._malformed("image", ValueError(
+                f"stamp {stamp} is {(stamp - latest) / 1e9:.1f} s after the latest VIO "
+                f"({latest}), more than max_stamp_lead_s"))
+            return
         if stamp <= self.last_image_ns or any(s == stamp for s, _, _ in self.waiting):
             self.counts["skipped"] += 1
             self.get_logger().warning(f"image stamp {stamp} is not after the last one: "
@@ -135,6 +176,8 @@ class CameraVioNode(PipelineNode):
                                       throttle_duration_sec=2.0)
             return
         self.waiting.append((stamp, msg.header.frame_id or "head_camera", rgb))
+        while len(self.waiting) > MAX_WAITING:
+            self._no_vio(self.waiting.popleft()[0])
         self.drain()
 
     def drain(self) -> None:
@@ -144,6 +187,12 @@ class CameraVioNode(PipelineNode):
             pose = self.vio.at(stamp, gap)
             if pose is None:
                 latest = self.vio.latest_ns
+                if latest is not None and stamp > latest + int(self.params.max_stamp_lead_s
+                                                               * 1e9):
+                    self.waiting.popleft()  # came before any VIO, far ahead of it
+                    self._malformed("image", ValueError(
+                        f"stamp {stamp} is more than max_stamp_lead_s after the VIO"))
+                    continue
                 if latest is not None and latest > stamp + gap:
                     self.waiting.popleft()  # VIO has moved past it: it will never be covered
                     self._no_vio(stamp)
@@ -153,13 +202,13 @@ class CameraVioNode(PipelineNode):
             self.publish(stamp, frame_id, rgb, pose)
 
     def expire(self) -> None:
-        """Images that waited longer than vio_wait_s for their VIO are given up."""
-        if not self.waiting:
-            return
-        newest = self.waiting[-1][0]
-        while self.waiting and newest - self.waiting[0][0] > self.params.vio_wait_s * 1e9:
-            stamp, _, _ = self.waiting.popleft()
-            self._no_vio(stamp)
+        """Images that waited longer than vio_wait_s for their VIO are given up; the counts
+        go to /diagnostics."""
+        if self.waiting:
+            newest = self.waiting[-1][0]
+            while self.waiting and newest - self.waiting[0][0] > self.params.vio_wait_s * 1e9:
+                stamp, _, _ = self.waiting.popleft()
+                self._no_vio(stamp)
         self.diag.values.update(self.counts)
 
     def _no_vio(self, stamp: int) -> None:

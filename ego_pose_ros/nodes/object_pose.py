@@ -23,7 +23,6 @@ Parameters:
 
 from __future__ import annotations
 
-import json
 import sys
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -35,10 +34,10 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
 
 from ego_pose_ros.ros import convert, qos
-from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
+from ego_pose_ros.ros.diagnostics import Diagnostics
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
-from ego_pose_ros.scene.catalog import load_catalog
+from ego_pose_ros.scene.catalog import CatalogError, load_catalog, take_info_objects
 from ego_pose_ros.ros.spin import spin_node
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
 
@@ -85,8 +84,8 @@ class ObjectPoseNode(PipelineNode):
 
     def _warn(self, what: str, exc) -> None:
         self.counts["malformed"] += 1
-        self.diag.level, self.diag.message = WARN, what
-        self.get_logger().warning(f"{what}: {exc}", throttle_duration_sec=2.0)
+        self.diag.values.update(self.counts)
+        self.diag.skipped(what, exc)
 
     def set_objects(self, objects: list[dict]) -> None:
         if self.estimator is not None:
@@ -94,7 +93,7 @@ class ObjectPoseNode(PipelineNode):
         try:
             models = [MarkerModel.from_description(o) for o in objects]
         except (KeyError, TypeError, ValueError) as exc:
-            self._warn("object descriptions without marker geometry", exc)
+            self._warn("object description (no marker geometry)", exc)
             return
         self.estimator = MarkerPoseEstimator(models)
         self.tracker = ObjectTracker(models)
@@ -109,15 +108,17 @@ class ObjectPoseNode(PipelineNode):
 
     def on_info(self, msg: String) -> None:
         try:
-            self.set_objects(json.loads(msg.data).get("objects", []))
-        except (json.JSONDecodeError, AttributeError) as exc:
-            self._warn("unreadable /take/info", exc)
+            objects = take_info_objects(msg.data)
+        except CatalogError as exc:
+            self._warn("/take/info", exc)
+            return
+        self.set_objects(objects)
 
     def on_camera(self, msg: CameraInfo) -> None:
         try:
             self.K = convert.camera_matrix(msg)
         except convert.ConversionError as exc:
-            self._warn("malformed CameraInfo", exc)
+            self._warn("CameraInfo", exc)
 
     def on_image(self, msg) -> None:
         self.counts["images"] += 1
@@ -140,7 +141,7 @@ class ObjectPoseNode(PipelineNode):
             rgb = convert.image_to_rgb(image_msg)
             cam_pos, cam_quat = convert.pose_to_arrays(head_msg.pose)
         except convert.ConversionError as exc:
-            self._warn("malformed image or head pose", exc)
+            self._warn("image or head pose", exc)
             return
         for name, (p, q) in self.estimator.object_poses(rgb, self.K, cam_pos, cam_quat).items():
             self.counts["detections"] += 1

@@ -31,7 +31,6 @@ the checkpoint's environment) resets the humanoid to the kinematic pose; each is
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
 from dataclasses import dataclass
@@ -52,7 +51,7 @@ from ego_pose_ros.ros.diagnostics import Diagnostics
 from ego_pose_ros.ros.node import PipelineNode
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import spin_node
-from ego_pose_ros.scene.catalog import load_catalog
+from ego_pose_ros.scene.catalog import CatalogError, load_catalog, take_info_objects
 from ego_pose_ros.scene.objects import SceneObject
 
 MODES = ("policy", "zero_residual")
@@ -99,7 +98,9 @@ class PhysicsPolicyNode(PipelineNode):
         self.frames = 0
         self.step_ms: list[float] = []
         self.diag = Diagnostics(self)
-        self.diag.values.update({"mode": self.params.mode, "checkpoint": self.checkpoint})
+        self.malformed = 0
+        self.diag.values.update({"mode": self.params.mode, "checkpoint": self.checkpoint,
+                                 "malformed": 0})
         self.joints_pub = self.create_publisher(JointState, "ego/pose/joint_states", qos.PIPELINE)
         self.root_pub = self.create_publisher(PoseStamped, "ego/pose/root", qos.PIPELINE)
         self.bodies_pub = self.create_publisher(PoseArray, "ego/pose/bodies", qos.PIPELINE)
@@ -125,14 +126,21 @@ class PhysicsPolicyNode(PipelineNode):
                                + (f" ({self.checkpoint})" if self.checkpoint else ""))
 
     # -- inputs ------------------------------------------------------------------------
+    def _malformed(self, what: str, exc: Exception) -> None:
+        """A message that does not hold what it should: counted, logged, skipped."""
+        self.malformed += 1
+        self.diag.values["malformed"] = self.malformed
+        self.diag.skipped(what, exc)
+
     def on_info(self, msg: String) -> None:
         if self.objects:
             return
         try:
-            described = json.loads(msg.data).get("objects", [])
-            self.set_objects(described)
-        except (ValueError, AttributeError) as exc:
-            self.get_logger().warning(f"unreadable /take/info, simulating no objects: {exc}")
+            described = take_info_objects(msg.data)
+        except CatalogError as exc:
+            self._malformed("/take/info (simulating no objects)", exc)
+            return
+        self.set_objects(described)
 
     def set_objects(self, described: list[dict]) -> None:
         """The objects to simulate (from /take/info or the catalog), each entering the
@@ -153,8 +161,7 @@ class PhysicsPolicyNode(PipelineNode):
         try:
             self.estimates[name] = convert.pose_to_arrays(msg.pose)
         except convert.ConversionError as exc:
-            self.get_logger().warning(f"malformed pose of {name}: {exc}",
-                                      throttle_duration_sec=2.0)
+            self._malformed(f"pose of {name}", exc)
             return
         self.destroy_subscription(self.object_subs.pop(name))  # later estimates are not used
 
@@ -162,7 +169,7 @@ class PhysicsPolicyNode(PipelineNode):
         try:
             pose = convert.pose_to_arrays(msg.pose)
         except convert.ConversionError as exc:
-            self.get_logger().warning(f"malformed head pose: {exc}", throttle_duration_sec=2.0)
+            self._malformed("head pose", exc)
             return
         self.heads[convert.stamp_to_ns(msg.header.stamp)] = pose
         while len(self.heads) > PENDING:
@@ -172,8 +179,7 @@ class PhysicsPolicyNode(PipelineNode):
         try:
             angles, velocities = convert.joint_state_to_arrays(msg, self.layout.joint_names)
         except convert.ConversionError as exc:
-            self.get_logger().warning(f"malformed kinematic joint state: {exc}",
-                                      throttle_duration_sec=2.0)
+            self._malformed("kinematic joint state", exc)
             return
         if velocities is None or not np.all(np.isfinite(velocities)):
             velocities = np.zeros(self.layout.num_joints)
@@ -183,8 +189,7 @@ class PhysicsPolicyNode(PipelineNode):
         try:
             pose = convert.pose_to_arrays(msg.pose)
         except convert.ConversionError as exc:
-            self.get_logger().warning(f"malformed kinematic root: {exc}",
-                                      throttle_duration_sec=2.0)
+            self._malformed("kinematic root", exc)
             return
         self._pair(self.roots, convert.stamp_to_ns(msg.header.stamp), pose)
 
@@ -192,13 +197,12 @@ class PhysicsPolicyNode(PipelineNode):
         try:
             phi = convert.float_image_to_array(msg).ravel()
         except convert.ConversionError as exc:
-            self.get_logger().warning(f"malformed visual context: {exc}",
-                                      throttle_duration_sec=2.0)
+            self._malformed("visual context", exc)
             return
         want = self.runner.obs_layout.phi_dim
         if phi.shape != (want,) or not np.all(np.isfinite(phi)):
-            self.get_logger().warning(f"visual context of {phi.size} values (or not finite): "
-                                      f"expected {want} finite values", throttle_duration_sec=2.0)
+            self._malformed("visual context", ValueError(
+                f"expected {want} finite values, found {phi.size} (or not finite)"))
             return
         self._pair(self.contexts, convert.stamp_to_ns(msg.header.stamp), phi)
 

@@ -21,6 +21,10 @@ from std_msgs.msg import Header
 
 RAW_ENCODINGS = ("rgb8", "bgr8", "mono8")
 FLOAT_ENCODINGS = {"32FC1": 1, "32FC2": 2}
+# the largest camera image taken (16.8 Mpixel, 50 MB as RGB): a message that declares more is
+# refused before anything of that size is allocated
+MAX_IMAGE_SIDE = 4096
+_JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
 
 
 class ConversionError(ValueError):
@@ -42,10 +46,48 @@ def header(stamp_ns: int, frame_id: str) -> Header:
     return Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame_id)
 
 
+def compressed_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) that a JPEG's frame header or a PNG's IHDR declares; None when
+    ``data`` is neither (or too short to say)."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24 and data[12:16] == b"IHDR":
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte
+            i += 1
+            continue
+        if marker in _JPEG_SOF:
+            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7],
+                                                                             "big")
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # markers without a length
+            i += 2
+            continue
+        i += 2 + int.from_bytes(data[i + 2:i + 4], "big")
+    return None
+
+
+def _check_size(width: int, height: int, what: str) -> None:
+    if not (0 < width <= MAX_IMAGE_SIDE and 0 < height <= MAX_IMAGE_SIDE):
+        raise ConversionError(f"expected an image of 1 to {MAX_IMAGE_SIDE} pixels a side, "
+                              f"found {what} of {width} x {height}")
+
+
 def image_to_rgb(msg: Image | CompressedImage) -> np.ndarray:
-    """sensor_msgs Image (rgb8, bgr8, mono8) or CompressedImage (jpeg, png) -> RGB uint8."""
+    """sensor_msgs Image (rgb8, bgr8, mono8) or CompressedImage (jpeg, png) -> RGB uint8.
+    An image of more than MAX_IMAGE_SIDE pixels a side is refused from its header."""
     if isinstance(msg, CompressedImage):
-        data = np.frombuffer(bytes(msg.data), np.uint8)
+        raw = bytes(msg.data)
+        size = compressed_size(raw)
+        if size is None:
+            raise ConversionError(f"expected a jpeg or png CompressedImage, found {len(raw)} "
+                                  f"bytes of format {msg.format!r} that are neither")
+        _check_size(*size, f"a {msg.format or 'compressed'} image")
+        data = np.frombuffer(raw, np.uint8)
         bgr = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
         if bgr is None:
             raise ConversionError(f"expected a jpeg or png CompressedImage, could not decode "
@@ -54,6 +96,7 @@ def image_to_rgb(msg: Image | CompressedImage) -> np.ndarray:
     if msg.encoding not in RAW_ENCODINGS:
         raise ConversionError(f"expected an image encoding in {RAW_ENCODINGS}, found "
                               f"{msg.encoding!r}")
+    _check_size(msg.width, msg.height, f"an {msg.encoding} Image")
     channels = 1 if msg.encoding == "mono8" else 3
     need = msg.height * msg.step
     if msg.step < msg.width * channels or len(msg.data) < need:

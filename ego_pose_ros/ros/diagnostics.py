@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import re
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+LOG_EVERY_S = 2.0  # the most often one kind of skipped message is logged
+_NUMBER = re.compile(r"-?\d[\d.e+-]*")
 
 
 class Diagnostics:
@@ -15,7 +20,22 @@ class Diagnostics:
         self.level = OK
         self.message = "ok"
         self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._logged: dict[str, float] = {}  # kind of problem -> when it was last logged
         node.create_timer(period_s, self.publish)
+
+    def skipped(self, what: str, reason: Exception | str) -> None:
+        """A message the node skips because it does not hold what it should (the node
+        counts it): the report goes to WARN, and the reason is logged, once per kind of
+        problem (the reason with its numbers left out) every LOG_EVERY_S, so that a flood
+        of one kind does not hide another."""
+        self.level, self.message = WARN, f"skipped malformed {what}"
+        kind = f"{what}: {_NUMBER.sub('#', str(reason))}"
+        now = time.monotonic()
+        if now - self._logged.get(kind, -LOG_EVERY_S) >= LOG_EVERY_S:
+            if len(self._logged) > 256:  # bounded however varied the reasons
+                self._logged.clear()
+            self._logged[kind] = now
+            self.node.get_logger().warning(f"skipping a malformed {what}: {reason}")
 
     def publish(self) -> None:
         # /diagnostics is the one global topic: the status names the node with its

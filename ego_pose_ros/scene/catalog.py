@@ -20,6 +20,7 @@ samples' objects), without their poses.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import yaml
@@ -28,6 +29,7 @@ from ego_pose_ros.atomic import write_text_atomic
 
 KINDS = ("chair", "box", "obstacle")
 POSE_KEYS = ("position", "yaw")
+MAX_OBJECTS = 32  # objects tracked and simulated at once (each has its topics)
 
 
 class CatalogError(ValueError):
@@ -43,6 +45,9 @@ def check_objects(objects, source: str) -> list[dict]:
     if not isinstance(objects, list):
         raise CatalogError(f"{source}: expected a list of objects, found "
                            f"{type(objects).__name__}")
+    if len(objects) > MAX_OBJECTS:
+        raise CatalogError(f"{source}: expected at most {MAX_OBJECTS} objects, found "
+                           f"{len(objects)}")
     out, names = [], set()
     for i, d in enumerate(objects):
         if not isinstance(d, dict):
@@ -65,6 +70,19 @@ def check_objects(objects, source: str) -> list[dict]:
         names.add(d["name"])
         out.append(d)
     return out
+
+
+def take_info_objects(text: str, source: str = "/take/info") -> list[dict]:
+    """The checked object descriptions of a /take/info message (a JSON object whose
+    ``objects`` list describes them; none listed: no objects), without their poses."""
+    try:
+        info = json.loads(text)
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise CatalogError(f"{source}: expected JSON, found {str(text)[:40]!r}"
+                           f"{'...' if len(str(text)) > 40 else ''} ({exc})") from exc
+    if not isinstance(info, dict):
+        raise CatalogError(f"{source}: expected a JSON object, found {type(info).__name__}")
+    return check_objects(info.get("objects", []), source)
 
 
 def load_catalog(path: str | Path) -> list[dict]:
