@@ -12,3 +12,4 @@
     wait_for_subscribers: ""
     wait_timeout_s: 30.0
     start_delay: 0.5
+    verify: true

@@ -234,3 +234,34 @@ def test_take_info_and_joint_states_that_do_not_parse(node_name):
     if node_name == "physics_policy_node":
         assert (f"JointState has {len(names)} names and {len(names) - 1} positions"
                 in err), err[-2000:]
+
+
+def test_a_recording_damaged_mid_file_is_refused_before_anything_plays(tmp_path):
+    """4 KB of noise in the middle of a sample's mcap: every reader refuses it with where the
+    damage starts, and bag_player exits 2 having published nothing."""
+    import shutil
+
+    bag = tmp_path / "damaged"
+    shutil.copytree(SAMPLE, bag)
+    mcap = next(bag.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 4096] = np.random.default_rng(0).integers(0, 256, 4096,
+                                                                   np.uint8).tobytes()
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(rec.RecordingError, match="damaged (before|after)"):
+        rec.check_complete(bag)
+    with pytest.raises(rec.RecordingError, match="cannot read the recording"):
+        rec.read_recording(bag, images=False)
+    assert rec.check_complete(SAMPLE) > 0
+    from graph import wait_exit
+
+    got = []
+    with Listener(66) as listener:
+        listener.subscribe(Odometry, "/vio/odometry", got.append, qos.SENSOR)
+        player = start("bag_player", 66, "-p", f"bag:={bag}", "-p", "rate:=0.0",
+                       "-p", "start_delay:=0.0")
+        code, err = wait_exit(player, 60)
+        listener.drain(lambda: False, 1.0)
+    assert code == 2 and "damaged" in err, err[-2000:]
+    assert not got

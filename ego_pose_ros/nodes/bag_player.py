@@ -16,6 +16,9 @@ Parameters:
   pace_timeout_s (double, 2.0)  give up waiting for one output after this long (a frame the
                                 graph dropped), with a warning
   loop (bool, false)            start again at the end
+  verify (bool, true)           read the whole recording once before playing: a damaged one
+                                is refused (exit 2, where the damage starts) before anything
+                                is published, instead of stopping half-way
   start_offset (double, 0.0)    seconds of the recording to skip
   topics (string, "")           comma-separated topics to play; empty plays all
   reliable_sensors (bool, false)  publish the sensor topics (/camera/*, /vio/*) reliable
@@ -56,7 +59,7 @@ from rosgraph_msgs.msg import Clock
 from contextlib import ExitStack
 
 from ego_pose_ros.ros import convert, qos
-from ego_pose_ros.ros.recording import open_reader
+from ego_pose_ros.ros.recording import check_complete, open_reader
 from ego_pose_ros.ros.node import PipelineNode, message_class, relative
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import PipelineExecutor
@@ -81,6 +84,7 @@ class Params:
     pace_type: str = "sensor_msgs/msg/JointState"
     max_in_flight: int = 2
     pace_timeout_s: float = 2.0
+    verify: bool = True
 
     def validate(self) -> str | None:
         if not self.bag:
@@ -100,6 +104,8 @@ class BagPlayer(PipelineNode):
         self.params = declare(self, Params)
         topics = {t.strip() for t in self.params.topics.split(",") if t.strip()}
         self.path = Path(self.params.bag)
+        if self.params.verify:  # a damaged recording is refused before anything is played
+            check_complete(self.path)
         self._stack = ExitStack()
         self.reader = self._stack.enter_context(open_reader(self.path))
         self.connections = [c for c in self.reader.connections if not topics or c.topic in topics]

@@ -479,6 +479,28 @@ def open_reader(path: Path):
             pass
 
 
+def check_complete(path: str | Path) -> int:
+    """Read every message of the recording once, without decoding, and return how many it
+    holds; a RecordingError says where a damaged recording stops being readable (so that a
+    player refuses it before it has played anything, rather than stopping half-way)."""
+    path = Path(path)
+    count, last = 0, None
+    with open_reader(path) as reader:
+        start, listed = reader.start_time, reader.message_count
+        try:
+            for _, stamp, _ in reader.messages():
+                count, last = count + 1, stamp
+        except Exception as exc:
+            where = ("before its first message" if last is None else
+                     f"after {(last - start) / 1e9:.2f} s ({count} of {listed} messages)")
+            raise RecordingError(f"{path}: damaged {where} ({type(exc).__name__}: {exc}); "
+                                 f"expected a complete rosbag2 recording") from exc
+    if count != listed:
+        raise RecordingError(f"{path}: holds {count} readable messages, its index lists "
+                             f"{listed}; expected a complete rosbag2 recording")
+    return count
+
+
 def list_topics(path: str | Path) -> dict[str, str]:
     """The recording's topics and their message types (``topic -> msgtype``)."""
     path = Path(path)
