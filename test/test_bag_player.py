@@ -114,3 +114,30 @@ def test_reliable_sensors_reach_a_reliable_subscriber_completely():
     assert len(got) == FRAMES, f"/camera/camera_info: {len(got)} of {FRAMES} arrived"
     assert qos.for_topic("/camera/image_raw", reliable_sensors=True) is qos.REPLAY_SENSOR
     assert qos.for_topic("/camera/image_raw") is qos.SENSOR
+
+
+def test_a_loop_moves_each_pass_on_in_time():
+    """loop: every pass after the first has its header stamps and /clock moved on by the
+    recording's length and one frame, so that the stamps keep rising across passes."""
+    domain = 19
+    got, clock = [], []
+    with graph.Listener(domain) as listener:
+        listener.subscribe(PoseStamped, "/gt/root", got.append, qos.RELIABLE)
+        listener.subscribe(Clock, "/clock", clock.append, 10)
+        proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=6.0", "-p", "loop:=true",
+                     "-p", "topics:=/gt/root", "-p", "wait_for_subscribers:=/gt/root",
+                     "-p", "reliable_sensors:=true")
+        try:
+            listener.spin_until(lambda: len(got) >= 2 * FRAMES + 10 or proc.poll() is not None,
+                                60, "two passes and a bit of /gt/root")
+        finally:
+            code, err = graph.stop(proc)
+    assert code == 0, err
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
+    gaps = {b - a for a, b in zip(stamps, stamps[1:2 * FRAMES + 10])}
+    assert gaps <= {33_333_333, 33_333_334}, sorted(gaps)  # (the stamps' own rounding)
+    # the same poses again, a pass later
+    first, again = got[0].pose.position, got[FRAMES].pose.position
+    assert (first.x, first.y, first.z) == (again.x, again.y, again.z)
+    ticks = [c.clock.sec * 10**9 + c.clock.nanosec for c in clock]
+    assert ticks == sorted(ticks)

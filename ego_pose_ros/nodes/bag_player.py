@@ -15,7 +15,9 @@ Parameters:
   max_in_flight (int, 2)        images ahead of the graph's output
   pace_timeout_s (double, 2.0)  give up waiting for one output after this long (a frame the
                                 graph dropped), with a warning
-  loop (bool, false)            start again at the end
+  loop (bool, false)            start again at the end, each pass's header stamps (and
+                                /clock) moved on by the recording's length and one frame, so
+                                that time keeps going forward for the nodes downstream
   verify (bool, true)           read the whole recording once before playing: a damaged one
                                 is refused (exit 2, where the damage starts) before anything
                                 is published, instead of stopping half-way
@@ -59,13 +61,15 @@ from rosgraph_msgs.msg import Clock
 from contextlib import ExitStack
 
 from ego_pose_ros.ros import convert, qos
-from ego_pose_ros.ros.recording import check_complete, open_reader
+from ego_pose_ros.ros.recording import (cdr_header_stamp, check_complete, has_header, open_reader,
+                                        with_header_stamp)
 from ego_pose_ros.ros.node import PipelineNode, message_class, relative
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import PipelineExecutor
 
 
 IMAGE_TOPICS = ("/camera/image_raw", "/camera/image_raw/compressed")
+LOOP_GAP_NS = 33_333_333  # one frame at 30 Hz between a pass's end and the next one's start
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,8 @@ class BagPlayer(PipelineNode):
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) \
             if self.params.publish_clock else None
         self.played = 0
+        self.passes = 0
+        self.stamped = {c.id: has_header(c.msgtype) for c in self.connections}
         self.images_sent = 0
         self.outputs_seen = 0
         self.pace_skips = 0
@@ -179,6 +185,8 @@ class BagPlayer(PipelineNode):
 
     def play_once(self) -> None:
         start_ns = self.reader.start_time + int(self.params.start_offset * 1e9)
+        shift = self.passes * (self.reader.end_time - 1 - start_ns + LOOP_GAP_NS)
+        self.passes += 1
         wall0 = time.perf_counter()
         skip = getattr(self, "latched_done", set())
         self.latched_done = set()  # a loop plays them again
@@ -186,8 +194,13 @@ class BagPlayer(PipelineNode):
                                                      start=start_ns):
             if conn.topic in skip:
                 continue
+            offset = stamp - start_ns  # into this pass
+            if shift:
+                if self.stamped[conn.id]:
+                    raw = with_header_stamp(raw, cdr_header_stamp(raw) + shift)
+                stamp += shift
             if self.params.rate > 0.0:
-                due = wall0 + (stamp - start_ns) / 1e9 / self.params.rate
+                due = wall0 + offset / 1e9 / self.params.rate
                 wait = due - time.perf_counter()
                 if wait > 0:
                     time.sleep(wait)

@@ -585,6 +585,20 @@ def cdr_header_stamp(raw) -> int:
     return sec * 10**9 + nanosec
 
 
+def with_header_stamp(raw, stamp_ns: int) -> bytes:
+    """The CDR bytes of a message whose first field is a std_msgs/Header, its stamp set to
+    ``stamp_ns`` (the rest unchanged)."""
+    little = bytes(raw[1:2]) == b"\x01"
+    order = "little" if little else "big"
+    sec, nanosec = divmod(int(stamp_ns), 10**9)
+    if not -2**31 <= sec < 2**31:
+        raise ValueError(f"stamp {stamp_ns} ns does not fit a builtin_interfaces/Time")
+    data = bytearray(raw)
+    data[4:8] = sec.to_bytes(4, order, signed=True)
+    data[8:12] = nanosec.to_bytes(4, order)
+    return bytes(data)
+
+
 @lru_cache(maxsize=None)
 def has_header(msgtype: str) -> bool:
     """Whether ``msgtype``'s first field is a std_msgs/Header (so :func:`cdr_header_stamp`
