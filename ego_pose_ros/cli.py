@@ -300,6 +300,24 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _soak(args: argparse.Namespace) -> int:
+    from ego_pose_ros.evaluation.run import RunError
+    from ego_pose_ros.evaluation.soak import format_soak, soak
+    from ego_pose_ros.ros.recording import RecordingError
+
+    try:
+        result = soak(args.minutes, args.rate, args.bag, args.out, args.policy,
+                      log=(lambda *a, **k: None) if args.json else print)
+    except (RunError, RecordingError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: every node was stopped", file=sys.stderr)
+        return 130
+    print(json.dumps(result, indent=1) if args.json else format_soak(result))
+    return 0
+
+
 def _finetune(args: argparse.Namespace) -> int:
     from ego_pose_ros.dynamics.finetune import FinetuneConfig, finetune
     from ego_pose_ros.kinematic.checkpoint import CheckpointError
@@ -603,6 +621,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip fine-tuning (no ours_finetuned row, no ablation)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_evaluate)
+
+    p = verbs.add_parser(
+        "soak", help="the graph on a looped recording for minutes: memory, latency, drops",
+        description="Loop a recording through the whole graph (bag_player loop) and report, "
+                    "per node, resident memory at the start and the end and its slope, CPU "
+                    "and latency p50/p95/p99, and per minute frames in and out, drops, "
+                    "latency and the physics node's resets (evaluation/soak.py).")
+    p.add_argument("--minutes", type=float, required=True, help="how long to run")
+    p.add_argument("--rate", type=float, default=1.0, help="playback rate (default 1.0)")
+    p.add_argument("--bag", help="recording to loop (default: the shipped sample)")
+    p.add_argument("--policy", help="physics policy checkpoint (default: the shipped one)")
+    p.add_argument("--out", default="out/soak", help="folder for the nodes' logs")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_soak)
 
     p = verbs.add_parser(
         "finetune", help="fine-tune the policy on one recording against its VIO trajectory",

@@ -107,3 +107,9 @@ class Listener:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def leftover_nodes() -> list[str]:
+    """The package's node processes still running (none should be, after a run)."""
+    out = subprocess.run(["pgrep", "-af", "lib/ego_pose_ros/"], capture_output=True, text=True)
+    return [line for line in out.stdout.splitlines() if "pgrep" not in line]

@@ -12,14 +12,10 @@ import numpy as np
 import pytest
 
 from ego_pose_ros.evaluation import run as R
+from graph import leftover_nodes
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
 LOOSE_MPJPE_MM = 1500.0  # PoseReg dead-reckons and the humanoid falls now and then: loose
-
-
-def leftover_nodes() -> list[str]:
-    out = subprocess.run(["pgrep", "-af", "lib/ego_pose_ros/"], capture_output=True, text=True)
-    return [line for line in out.stdout.splitlines() if "pgrep" not in line]
 
 
 @pytest.fixture(scope="module")

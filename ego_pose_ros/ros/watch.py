@@ -10,6 +10,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CompressedImage, Image, JointState
 
 from ego_pose_ros.ros import qos
@@ -81,3 +82,21 @@ class GraphWatch:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+# the per-frame output of the first two nodes (the physics node's: GraphWatch's estimates)
+STAGES = {"camera_vio_node": ("ego/head/pose", PoseStamped),
+          "kinematic_node": ("ego/kinematic/joint_states", JointState)}
+
+
+class StageWatch(GraphWatch):
+    """GraphWatch that also times each stage's per-frame output (``stages``: node name ->
+    arrival time by image stamp), for `ego_pose soak`."""
+
+    def __init__(self, domain: int, namespace: str = "/"):
+        super().__init__(domain, namespace)
+        self.stages: dict[str, dict[int, float]] = {n: {} for n in STAGES}
+        for name, (topic, cls) in STAGES.items():
+            self.node.create_subscription(
+                cls, topic, lambda raw, n=name: self.stages[n].setdefault(
+                    cdr_header_stamp(raw), time.monotonic()), qos.PIPELINE, raw=True)
