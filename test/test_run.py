@@ -208,3 +208,16 @@ def test_live_mode_estimates_a_headset_stream_until_ctrl_c(tmp_path):
     assert counts["/ego/pose/joint_states"] >= 0.9 * frames, (counts, frames)
     assert counts.get("/ego/objects/chair/pose", 0) > 0
     assert not leftover_nodes()
+
+
+def test_the_paced_mode_drops_no_frame_on_a_loaded_machine(tmp_path):
+    """Paced by the graph's output (rate 0) while another process keeps a core busy: every
+    image is estimated (the pacing waits for the graph, however slow it is)."""
+    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        summary = R.run(SAMPLE, tmp_path, rate=0.0, render=False)
+    finally:
+        burner.kill()
+        burner.wait()
+    assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    assert summary["frames_out"] == summary["frames_in"], summary
