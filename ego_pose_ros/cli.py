@@ -307,7 +307,8 @@ def _soak(args: argparse.Namespace) -> int:
 
     try:
         result = soak(args.minutes, args.rate, args.bag, args.out, args.policy,
-                      log=(lambda *a, **k: None) if args.json else print)
+                      log=(lambda *a, **k: None) if args.json else print,
+                      best_effort=args.best_effort)
     except (RunError, RecordingError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -633,6 +634,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bag", help="recording to loop (default: the shipped sample)")
     p.add_argument("--policy", help="physics policy checkpoint (default: the shipped one)")
     p.add_argument("--out", default="out/soak", help="folder for the nodes' logs")
+    p.add_argument("--best-effort", action="store_true",
+                   help="camera and VIO best effort, as from a live driver (an input faster "
+                        "than the graph is dropped, not queued)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_soak)
 

@@ -19,6 +19,7 @@ from ego_pose_ros.scene.catalog import MAX_OBJECTS, CatalogError, take_info_obje
 from graph import Listener, start, stop
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0000"
+GONE = (25, 26)  # frames the camera stream of the camera_vio test never sends
 
 
 def _jpeg(rgb: np.ndarray) -> bytes:
@@ -84,8 +85,9 @@ def test_take_info_that_is_not_json_or_names_too_many_objects():
 
 def test_camera_vio_node_skips_hostile_input_and_goes_on():
     """A stream of the sample's camera and VIO with, after its first 15 frames, every kind
-    of bad message a live system can send; the node publishes a head pose for every good
-    frame after them, none for a bad one, and counts each bad one."""
+    of bad message a live system can send, and two frames that never come; the node
+    publishes a head pose for every good frame after them, none for a bad one, and counts
+    each bad one and the two missing."""
     r = rec.read_recording(SAMPLE, images=True)
     idx = np.searchsorted(r.vio_stamps_ns, r.image_stamps_ns)
     frames = 40
@@ -157,11 +159,14 @@ def test_camera_vio_node_skips_hostile_input_and_goes_on():
                     vio(last_vio, stamp=int(r.vio_stamps_ns[last_vio]) + 10**17)
                     vio(last_vio, stamp=int(r.vio_stamps_ns[last_vio]) + 1,
                         quat=(0.0, 0.0, 0.0, 0.0))
-                image(t)
+                if t not in GONE:
+                    image(t)
                 spin()
-            want = [int(s) for s in r.image_stamps_ns[16:frames - 1]]
+            want = [int(s) for t, s in enumerate(r.image_stamps_ns[:frames - 1])
+                    if t >= 16 and t not in GONE]
             listener.spin_until(lambda: all(s in heads for s in want)
                                 and int(diag.get("malformed", 0)) >= 7
+                                and int(diag.get("missing", 0)) >= len(GONE)
                                 or proc.poll() is not None, 30,
                                 "head poses for the good frames after the bad ones")
             assert proc.poll() is None  # alive
@@ -171,6 +176,7 @@ def test_camera_vio_node_skips_hostile_input_and_goes_on():
     assert not set(bad_stamps) & set(heads)
     # 5 images and 2 VIO messages malformed; the image from 1970 is older than the last one
     assert int(diag["malformed"]) == 7 and int(diag["skipped"]) >= 1, diag
+    assert int(diag["missing"]) == len(GONE), diag
     for reason in ("neither", "8000 x 8000", "expected 160 x 120 (the stream's first image), "
                    "found 320 x 240", "after the latest VIO", "unit quaternion",
                    "after the previous VIO"):

@@ -56,9 +56,13 @@ def slope_per_min(t_s: np.ndarray, mb: np.ndarray) -> float | None:
 
 
 def soak(minutes: float, rate: float = 1.0, bag: str | Path | None = None,
-         out: str | Path = "out/soak", policy: str | None = None, log=print) -> dict:
+         out: str | Path = "out/soak", policy: str | None = None, log=print,
+         best_effort: bool = False) -> dict:
     """Run the graph on ``bag`` (default: the shipped sample) in a loop for ``minutes`` at
-    ``rate`` (1.0: real time); the report described above."""
+    ``rate`` (1.0: real time); the report described above. ``best_effort``: the camera and
+    VIO reach camera_vio_node best effort, as from a live driver (the replay's reliable link
+    otherwise), so that an input faster than the graph is dropped, not queued; camera_vio
+    counts the frames that never reached it (``missing``)."""
     if minutes <= 0 or rate <= 0:
         raise RunError(f"expected minutes > 0 and rate > 0, found {minutes} and {rate}")
     bag = Path(bag) if bag else default_bag()
@@ -69,7 +73,10 @@ def soak(minutes: float, rate: float = 1.0, bag: str | Path | None = None,
     graph = Graph(domain, out)
     watch = StageWatch(domain)
     *nodes, play = G.graph(bag, policy, rate)
-    play = G.NodeSpec(play.name, {**play.parameters, "loop": True}, play.remappings)
+    play = G.NodeSpec(play.name, {**play.parameters, "loop": True,
+                                  "reliable_sensors": not best_effort}, play.remappings)
+    nodes = [G.NodeSpec(n.name, {**n.parameters, "reliable_input": False}, n.remappings)
+             if best_effort and n.name == "camera_vio_node" else n for n in nodes]
     samples: dict[str, list[tuple[float, float]]] = {}
     resets: list[tuple[float, int, int]] = []
     try:
@@ -103,10 +110,14 @@ def soak(minutes: float, rate: float = 1.0, bag: str | Path | None = None,
                 log(f"  {now / 60:.1f} min: {len(watch.inputs)} frames in, "
                     f"{len(watch.outputs)} out")
         cpu = {n: round(t - cpu0.get(n, 0.0), 1) for n, t in graph.cpu_seconds().items()}
+        watch.spin(SAMPLE_S)  # the last diagnostics
+        camera = dict(watch.diagnostics.get("camera_vio_node", {}))
     finally:
         codes = graph.stop_all()
         watch.close()
-    return _report(minutes, rate, bag, t0, watch, samples, resets, cpu, codes)
+    report = _report(minutes, rate, bag, t0, watch, samples, resets, cpu, codes)
+    return {**report, "best_effort": best_effort,
+            "camera_missing": int(camera.get("missing", 0))}
 
 
 def _report(minutes, rate, bag, t0, watch, samples, resets, cpu, codes) -> dict:
@@ -151,8 +162,10 @@ def _report(minutes, rate, bag, t0, watch, samples, resets, cpu, codes) -> dict:
 
 def format_soak(r: dict) -> str:
     lat = r["latency_ms"] or {}
-    lines = [f"soak: {r['bag']} looped for {r['minutes']} min at rate {r['rate']}: "
-             f"{r['frames_in']} frames in, {r['frames_out']} out, {r['drops']} dropped; "
+    link = "best effort" if r.get("best_effort") else "reliable"
+    lines = [f"soak: {r['bag']} looped for {r['minutes']} min at rate {r['rate']} ({link} "
+             f"input): {r['frames_in']} frames in, {r['frames_out']} out, {r['drops']} "
+             f"dropped, {r.get('camera_missing', 0)} that camera_vio_node never got; "
              f"image to estimate p50 {lat.get('p50')} / p95 {lat.get('p95')} / p99 "
              f"{lat.get('p99')} ms",
              f"{'node':22s} {'RSS start MB':>12s} {'end MB':>8s} {'MB/min':>8s} {'CPU s':>7s} "

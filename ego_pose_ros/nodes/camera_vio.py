@@ -34,8 +34,10 @@ Images are processed in stamp order; an image older than the last one processed,
 whose VIO never arrives, is skipped with a warning. A malformed message (one that does not
 decode, a size other than the stream's first image, more than MAX_IMAGE_SIDE pixels a side,
 a non-unit quaternion, a stamp too far ahead) is counted, logged and skipped; the node keeps
-running. VIO that goes back in time for RESYNC_AFTER messages in a row (a restarted VIO
-system) is followed from there. At most MAX_WAITING images wait for their VIO.
+running. Frames missing from the stream (a gap of k typical stamp steps: k - 1) are counted
+(/diagnostics ``missing``). VIO that goes back in time for RESYNC_AFTER messages in a row
+(a restarted VIO system) is followed from there. At most MAX_WAITING images wait for their
+VIO.
 """
 
 from __future__ import annotations
@@ -104,8 +106,10 @@ class CameraVioNode(PipelineNode):
         self.last_image_ns = -1
         self.image_shape: tuple | None = None  # the stream's, from its first image
         self.vio_behind = 0  # VIO messages in a row older than the latest
+        self.intervals: deque = deque(maxlen=30)  # the last stamp steps between images
+        self.last_arrival_ns = -1  # the stamp of the last image taken in
         self.counts = {"images": 0, "published": 0, "skipped": 0, "malformed": 0,
-                       "no_vio": 0}
+                       "no_vio": 0, "missing": 0}
         self.diag = Diagnostics(self)
         self.flow_pub = self.create_publisher(Image, "ego/flow", qos.PIPELINE)
         self.head_pub = self.create_publisher(PoseStamped, "ego/head/pose", qos.PIPELINE)
@@ -143,7 +147,7 @@ class CameraVioNode(PipelineNode):
                                       f"(to {stamp}, from {latest}): following it from here")
             self.vio = PoseBuffer()
             self.vio.add(stamp, odo["position"], odo["quat_wxyz"])
-            self.last_image_ns = -1
+            self.last_image_ns = self.last_arrival_ns = -1
         self.vio_behind = 0
         self.drain()
 
@@ -175,10 +179,25 @@ class CameraVioNode(PipelineNode):
                                       "skipped (out of order or duplicate)",
                                       throttle_duration_sec=2.0)
             return
+        self.count_missing(stamp)
         self.waiting.append((stamp, msg.header.frame_id or "head_camera", rgb))
         while len(self.waiting) > MAX_WAITING:
             self._no_vio(self.waiting.popleft()[0])
         self.drain()
+
+    def count_missing(self, stamp: int) -> None:
+        """Frames that never arrived (a best-effort link dropped them, or the camera did):
+        a step between two images' stamps of k typical steps (the median of the last ones)
+        means k - 1 missing."""
+        previous, self.last_arrival_ns = self.last_arrival_ns, stamp
+        if previous < 0:
+            return
+        step = stamp - previous
+        if len(self.intervals) >= 5:
+            typical = float(np.median(self.intervals))
+            if step > 1.5 * typical:
+                self.counts["missing"] += int(round(step / typical)) - 1
+        self.intervals.append(step)
 
     def drain(self) -> None:
         gap = int(self.params.max_vio_gap_s * 1e9)
