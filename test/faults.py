@@ -117,3 +117,14 @@ def as_live(src: Path, dst: Path) -> Path:
     def edit(topic, msgtype, stamp, raw, k):
         return [] if topic == "/take/info" or topic.startswith("/gt/") else [(stamp, raw)]
     return copy_recording(src, dst, edit)
+
+
+def swapped_types(src: Path, dst: Path) -> Path:
+    """The camera's images recorded on /vio/odometry, and VIO on /camera/image_raw/compressed:
+    each topic holds another type than its name promises."""
+    swap = {"/vio/odometry": "/camera/image_raw/compressed",
+            "/camera/image_raw/compressed": "/vio/odometry"}
+
+    def edit(topic, msgtype, stamp, raw, k):
+        return [(swap.get(topic, topic), msgtype, stamp, raw)]
+    return copy_recording(src, dst, edit)

@@ -271,3 +271,16 @@ def test_a_recording_damaged_mid_file_is_refused_before_anything_plays(tmp_path)
         listener.drain(lambda: False, 1.0)
     assert code == 2 and "damaged" in err, err[-2000:]
     assert not got
+
+
+def test_a_recording_whose_topics_hold_other_types_is_refused(tmp_path):
+    from faults import swapped_types
+    from graph import wait_exit
+
+    bag = swapped_types(SAMPLE, tmp_path / "swapped")
+    with pytest.raises(rec.RecordingError, match="/vio/odometry holds "
+                       "sensor_msgs/msg/CompressedImage, expected nav_msgs/msg/Odometry"):
+        rec.check_complete(bag)
+    player = start("bag_player", 65, "-p", f"bag:={bag}", "-p", "start_delay:=0.0")
+    code, err = wait_exit(player, 60)
+    assert code == 2 and "expected nav_msgs/msg/Odometry" in err, err[-2000:]

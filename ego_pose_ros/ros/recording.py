@@ -53,6 +53,10 @@ STRING_MSG = "std_msgs/msg/String"
 
 SUPPORTED_MSGTYPES = (IMAGE_MSG, COMPRESSED_IMAGE_MSG, CAMERA_INFO_MSG, ODOMETRY_MSG,
                       JOINT_STATE_MSG, POSE_STAMPED_MSG, STRING_MSG)
+# the type each topic the package reads must carry (the objects' poses: POSE_STAMPED_MSG)
+TOPIC_TYPES = {IMAGE: IMAGE_MSG, IMAGE_COMPRESSED: COMPRESSED_IMAGE_MSG,
+               CAMERA_INFO: CAMERA_INFO_MSG, VIO: ODOMETRY_MSG, GT_JOINTS: JOINT_STATE_MSG,
+               GT_ROOT: POSE_STAMPED_MSG, GT_HEAD: POSE_STAMPED_MSG, TAKE_INFO: STRING_MSG}
 RAW_ENCODINGS = ("rgb8", "bgr8")
 COMPRESSED_FORMATS = ("jpeg", "png")
 
@@ -479,13 +483,26 @@ def open_reader(path: Path):
             pass
 
 
+def expected_type(topic: str) -> str | None:
+    """The message type the package expects on ``topic`` (None: a topic it does not read)."""
+    if topic.startswith(GT_OBJECTS_PREFIX):
+        return POSE_STAMPED_MSG
+    return TOPIC_TYPES.get(topic)
+
+
 def check_complete(path: str | Path) -> int:
     """Read every message of the recording once, without decoding, and return how many it
     holds; a RecordingError says where a damaged recording stops being readable (so that a
-    player refuses it before it has played anything, rather than stopping half-way)."""
+    player refuses it before it has played anything, rather than stopping half-way), or which
+    topic holds another message type than the package reads there."""
     path = Path(path)
     count, last = 0, None
     with open_reader(path) as reader:
+        wrong = [f"{c.topic} holds {c.msgtype}, expected {expected_type(c.topic)}"
+                 for c in reader.connections
+                 if expected_type(c.topic) not in (None, c.msgtype)]
+        if wrong:
+            raise RecordingError(f"{path}: {'; '.join(wrong)}")
         start, listed = reader.start_time, reader.message_count
         try:
             for _, stamp, _ in reader.messages():
