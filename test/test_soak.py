@@ -23,6 +23,7 @@ def test_a_short_soak_loops_the_sample_through_the_graph(tmp_path):
     for name in ("camera_vio_node", "kinematic_node", "physics_policy_node"):
         lat = r["nodes"][name]["latency_ms"]
         assert 0 < lat["p50"] <= lat["p95"] <= lat["p99"], (name, lat)
+        assert r["nodes"][name]["frames_out"] >= r["frames_out"] - 5, (name, r["nodes"][name])
     assert r["nodes"]["object_pose_node"]["latency_ms"] is None  # no per-frame output
     assert all(n["rss_start_mb"] > 10 and n["exit_code"] == 0 for n in r["nodes"].values())
     minute, = r["per_minute"]

@@ -8,8 +8,8 @@ camera_vio_node, the kinematic pose of kinematic_node, the simulated pose of
 physics_policy_node; object_pose_node publishes only when it sees a marker, so it has no
 per-frame latency). Reported, per node: memory at the start and the end of playback and its
 slope (MB per minute, least squares over the samples after the first ``WARMUP_S``), CPU
-seconds, and the latency from an image's arrival to the node's output for it (p50, p95,
-p99); per minute: frames in and out, drops, end-to-end latency, fall and fail-safe resets.
+seconds, the frames it put out (where a frame was lost between nodes) and the latency from
+an image's arrival to the node's output for it (p50, p95, p99); per minute: frames in and out, drops, end-to-end latency, fall and fail-safe resets.
 A drop is an image that got no estimate although a later image did.
 """
 
@@ -137,7 +137,9 @@ def _report(minutes, rate, bag, t0, watch, samples, resets, cpu, codes) -> dict:
                        "rss_end_mb": round(float(mb[-1]), 1),
                        "rss_slope_mb_per_min": (None if (k := slope_per_min(
                            t[steady], mb[steady])) is None else round(k, 3)),
-                       "cpu_s": cpu.get(name), "latency_ms": latency, "exit_code": codes.get(name)}
+                       "cpu_s": cpu.get(name), "latency_ms": latency,
+                       "frames_out": None if arrivals is None else len(arrivals),
+                       "exit_code": codes.get(name)}
     per_minute = []
     for m in range(int(np.ceil(minutes))):
         lo, hi = t0 + 60.0 * m, t0 + 60.0 * (m + 1)
@@ -169,12 +171,13 @@ def format_soak(r: dict) -> str:
              f"image to estimate p50 {lat.get('p50')} / p95 {lat.get('p95')} / p99 "
              f"{lat.get('p99')} ms",
              f"{'node':22s} {'RSS start MB':>12s} {'end MB':>8s} {'MB/min':>8s} {'CPU s':>7s} "
-             f"{'p50 ms':>7s} {'p95 ms':>7s} {'p99 ms':>7s}"]
+             f"{'frames':>7s} {'p50 ms':>7s} {'p95 ms':>7s} {'p99 ms':>7s}"]
     for name, n in r["nodes"].items():
         la = n["latency_ms"] or {}
         slope = n["rss_slope_mb_per_min"]
         lines.append(f"{name:22s} {n['rss_start_mb']:12.1f} {n['rss_end_mb']:8.1f} "
                      f"{'-' if slope is None else f'{slope:.3f}':>8s} {n['cpu_s'] or 0:7.1f} "
+                     f"{'-' if n['frames_out'] is None else n['frames_out']!s:>7s} "
                      + " ".join(f"{la.get(k, '-')!s:>7s}" for k in ("p50", "p95", "p99")))
     lines.append(f"{'minute':>6s} {'in':>6s} {'out':>6s} {'drops':>6s} {'p50 ms':>7s} "
                  f"{'p95 ms':>7s} {'p99 ms':>7s} {'falls':>6s} {'failsafe':>8s}")
