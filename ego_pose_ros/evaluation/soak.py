@@ -22,6 +22,7 @@ import numpy as np
 
 from ego_pose_ros import graph as G
 from ego_pose_ros.evaluation.run import Graph, RunError, default_bag, next_domain
+from ego_pose_ros.ros import qos
 from ego_pose_ros.ros import recording as rec
 from ego_pose_ros.ros.watch import StageWatch
 
@@ -71,7 +72,8 @@ def soak(minutes: float, rate: float = 1.0, bag: str | Path | None = None,
     out.mkdir(parents=True, exist_ok=True)
     domain = next_domain()
     graph = Graph(domain, out)
-    watch = StageWatch(domain)
+    # every image the reliable replay sends is counted; best effort, those that reach here
+    watch = StageWatch(domain, image_qos=qos.SENSOR if best_effort else qos.REPLAY_SENSOR)
     *nodes, play = G.graph(bag, policy, rate)
     play = G.NodeSpec(play.name, {**play.parameters, "loop": True,
                                   "reliable_sensors": not best_effort}, play.remappings)

@@ -20,9 +20,11 @@ from ego_pose_ros.ros.spin import PipelineExecutor
 
 
 class GraphWatch:
-    def __init__(self, domain: int, namespace: str = "/"):
+    def __init__(self, domain: int, namespace: str = "/", image_qos=qos.SENSOR):
         """``namespace``: the graph's; its topics are watched there, and the diagnostics of
-        its nodes only, by node name."""
+        its nodes only, by node name. ``image_qos``: the images' subscription (best effort
+        by default, as the camera node's; qos.REPLAY_SENSOR to count every image a reliable
+        replay sends)."""
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = PipelineNode("ego_pose_run_watch", context=self.context,
@@ -38,7 +40,7 @@ class GraphWatch:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
         for cls, topic in ((Image, "camera/image_raw"),
                            (CompressedImage, "camera/image_raw/compressed")):
-            self.node.create_subscription(cls, topic, self._on_image, qos.SENSOR, raw=True)
+            self.node.create_subscription(cls, topic, self._on_image, image_qos, raw=True)
 
     def _on_image(self, raw: bytes) -> None:
         self.inputs.setdefault(cdr_header_stamp(raw), time.monotonic())
@@ -93,8 +95,8 @@ class StageWatch(GraphWatch):
     """GraphWatch that also times each stage's per-frame output (``stages``: node name ->
     arrival time by image stamp), for `ego_pose soak`."""
 
-    def __init__(self, domain: int, namespace: str = "/"):
-        super().__init__(domain, namespace)
+    def __init__(self, domain: int, namespace: str = "/", image_qos=qos.SENSOR):
+        super().__init__(domain, namespace, image_qos)
         self.stages: dict[str, dict[int, float]] = {n: {} for n in STAGES}
         for name, (topic, cls) in STAGES.items():
             self.node.create_subscription(
