@@ -3,14 +3,15 @@
 # ours_rfc with VIO in its state (v_t, dynamics/observation.py: the VIO camera against the
 # simulated head camera), started from the ours_rfc run without it: the new inputs start
 # with zero weights (ppo.widened), so the run begins where that policy is. A run continues
-# with --resume.
+# with --resume (raise max_minutes first: it is the total). Segment 1: 80 minutes
+# (policy_ours_rfc_vio.md).
 # Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
 variant: ours_rfc
 seed: 0
 workers: 2
 samples_per_iter: 16384
 iterations: 3000
-max_minutes: 45.0
+max_minutes: 80.0
 epochs: 5
 minibatch: 4096
 gamma: 0.95
