@@ -287,7 +287,7 @@ def test_a_run_with_vio_in_the_state_starts_from_a_run_without(sample_refs, layo
 def test_a_checkpoint_from_before_the_vio_part_starts_a_run_as_it_is(layout):
     """The shipped policies' layouts have no vio_head key: they start a run without v_t
     unchanged (fine-tuning does)."""
-    payload = pol.load(pol.DEFAULT_CHECKPOINT, layout.joint_names)
+    payload = pol.load(pol.OURS_CHECKPOINT, layout.joint_names)
     assert "vio_head" not in payload["obs_layout"]
     same, fresh = ppo.widened(payload, pol.obs_layout_from(payload))
     assert same is payload and fresh is None

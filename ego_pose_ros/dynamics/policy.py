@@ -44,7 +44,13 @@ VERSION = 1
 REQUIRED = ("format", "version", "variant", "obs_layout", "joint_names", "hidden", "log_std",
             "policy", "value", "obs_mean", "obs_var", "env_config")
 CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
-DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours.pt"
+# the seed's method (the residual on the kinematic pose, no VIO in its state): the
+# benchmark's "ours" row
+OURS_CHECKPOINT = CHECKPOINT_DIR / "policy_ours.pt"
+# what the physics node, `ego_pose run` and fine-tuning use unless told otherwise: the best
+# shipped policy (ours with residual root forces and VIO in its state; its card says how it
+# compares)
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours_rfc_vio.pt"
 
 
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:

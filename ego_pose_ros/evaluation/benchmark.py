@@ -37,7 +37,7 @@ from ego_pose_ros.dynamics import finetune as ft
 from ego_pose_ros.dynamics.evaluate import object_estimates
 from ego_pose_ros.dynamics.failsafe import OFF
 from ego_pose_ros.dynamics.loop import run_take
-from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
+from ego_pose_ros.dynamics.policy import OURS_CHECKPOINT, PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
 from ego_pose_ros.evaluation.bench import machine
 from ego_pose_ros.evaluation.rows import (EXTRA_KEYS, MAIN_KEYS, ROW_KEYS, aggregate_rows,
@@ -46,7 +46,7 @@ from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.scene.objects import SceneObject
 
-EGOPOSE_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("policy_egopose.pt")
+EGOPOSE_CHECKPOINT = OURS_CHECKPOINT.with_name("policy_egopose.pt")
 # ground_truth: PD tracking of the true poses (what a body with no balance of its own does
 # with a performable truth; every other row reads against it); poseReg: the seed's PoseReg,
 # its root integrated from frame 0; poseReg_vio: the same poses placed on VIO every frame
@@ -104,7 +104,7 @@ class Harness:
         self.data_dir, self.out, self.config, self.log = Path(data_dir), Path(out), config, log
         self.model = load_model()
         self.layout = JointLayout.from_model(self.model)
-        self.policy = Path(policy or DEFAULT_CHECKPOINT)
+        self.policy = Path(policy or OURS_CHECKPOINT)
         self.egopose = Path(egopose or EGOPOSE_CHECKPOINT)
         self.kinematic = kinematic
         self.runners = {"egopose": PolicyRunner.from_checkpoint(self.egopose, self.layout),
