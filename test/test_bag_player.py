@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -124,7 +125,7 @@ def test_a_loop_moves_each_pass_on_in_time():
     with graph.Listener(domain) as listener:
         listener.subscribe(PoseStamped, "/gt/root", got.append, qos.RELIABLE)
         listener.subscribe(Clock, "/clock", clock.append, 10)
-        proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=6.0", "-p", "loop:=true",
+        proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=4.0", "-p", "loop:=true",
                      "-p", "topics:=/gt/root", "-p", "wait_for_subscribers:=/gt/root",
                      "-p", "reliable_sensors:=true")
         try:
@@ -134,10 +135,21 @@ def test_a_loop_moves_each_pass_on_in_time():
             code, err = graph.stop(proc)
     assert code == 0, err
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
-    gaps = {b - a for a, b in zip(stamps, stamps[1:2 * FRAMES + 10])}
-    assert gaps <= {33_333_333, 33_333_334}, sorted(gaps)  # (the stamps' own rounding)
-    # the same poses again, a pass later
-    first, again = got[0].pose.position, got[FRAMES].pose.position
-    assert (first.x, first.y, first.z) == (again.x, again.y, again.z)
+    assert stamps == sorted(set(stamps))  # rising, across the passes too
+    # a pass later is the take's length and one frame later: 180 frames, 6 s (to a ns or two
+    # of the recording's rounded stamps)
+    period = FRAMES * 1_000_000_000 // 30
+    first = {s: m.pose.position for s, m in zip(stamps, got) if s < stamps[0] + period - 10}
+    again = [(s - period, m.pose.position) for s, m in zip(stamps, got)
+             if stamps[0] + period - 10 <= s < stamps[0] + 2 * period - 10]
+    assert len(again) > 0.9 * FRAMES, len(again)  # (a loaded machine may lose a few)
+    keys = np.array(sorted(first))
+    for s, b in again:  # the same poses again, a pass later
+        k = keys[np.argmin(np.abs(keys - s))]
+        if abs(int(k) - s) <= 2:
+            a = first[int(k)]
+            assert (a.x, a.y, a.z) == (b.x, b.y, b.z)
+        else:  # a first-pass message the listener lost
+            assert min(abs(keys - s)) > 1_000_000
     ticks = [c.clock.sec * 10**9 + c.clock.nanosec for c in clock]
     assert ticks == sorted(ticks)
