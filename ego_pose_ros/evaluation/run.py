@@ -152,6 +152,22 @@ def check_namespace(namespace: str | None) -> str:
     return ns
 
 
+def _prepare(out: Path, namespace: str | None, domain: int | None):
+    """OUT made and cleared of an earlier run's estimate; the checked namespace, the domain
+    (default: a private one), and the graph's process group and its observer there."""
+    from ego_pose_ros.ros.watch import GraphWatch
+
+    out.mkdir(parents=True, exist_ok=True)
+    estimate_dir = out / "estimate"
+    for stale in (estimate_dir, out / "estimate.partial"):
+        if stale.exists():
+            shutil.rmtree(stale)
+    namespace = check_namespace(namespace)
+    domain = next_domain() if domain is None else int(domain)
+    return (estimate_dir, namespace, domain, Graph(domain, out, namespace),
+            GraphWatch(domain, namespace))
+
+
 def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
               policy: str | None = None, in_flight: int = IN_FLIGHT,
               record_features: bool = False, namespace: str | None = None,
@@ -162,22 +178,12 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     so that graphs in different namespaces can share one; ``foxglove``: serve the estimate
     live on a Foxglove WebSocket server on this loopback port (ros/foxglove_live.py; 0: any
     free one)."""
-    from ego_pose_ros.ros.watch import GraphWatch
-
     bag = Path(bag)
     topics = rec.list_topics(bag)  # a RecordingError names what is wrong with it
     images = [t for t in (rec.IMAGE, rec.IMAGE_COMPRESSED) if t in topics]
     if not images or rec.VIO not in topics:
         raise RunError(f"{bag}: expected camera images and {rec.VIO}, found {sorted(topics)}")
-    out.mkdir(parents=True, exist_ok=True)
-    estimate_dir = out / "estimate"
-    for stale in (estimate_dir, out / "estimate.partial"):
-        if stale.exists():
-            shutil.rmtree(stale)
-    namespace = check_namespace(namespace)
-    domain = next_domain() if domain is None else int(domain)
-    graph = Graph(domain, out, namespace)
-    watch = GraphWatch(domain, namespace)
+    estimate_dir, namespace, domain, graph, watch = _prepare(out, namespace, domain)
     live = None
     if foxglove is not None:
         from ego_pose_ros.ros.foxglove_live import FoxgloveLive
@@ -443,8 +449,6 @@ def run_live(out: Path, policy: str | None = None, objects: str | Path | None = 
     the recorder when ``record`` (OUT/estimate.mcap), until Ctrl-C or SIGTERM (or
     ``seconds``), then every node stopped and the recording closed. Returns, and writes to
     OUT/live.json, what came through: frames estimated, latency, the nodes' diagnostics."""
-    from ego_pose_ros.ros.watch import GraphWatch
-
     out = Path(out)
     if policy and not Path(policy).is_file():
         raise RunError(f"{policy}: no such policy checkpoint")
@@ -452,15 +456,7 @@ def run_live(out: Path, policy: str | None = None, objects: str | Path | None = 
         from ego_pose_ros.scene.catalog import load_catalog
 
         load_catalog(objects)
-    out.mkdir(parents=True, exist_ok=True)
-    estimate_dir = out / "estimate"
-    for stale in (estimate_dir, out / "estimate.partial"):
-        if stale.exists():
-            shutil.rmtree(stale)
-    namespace = check_namespace(namespace)
-    domain = next_domain() if domain is None else int(domain)
-    graph = Graph(domain, out, namespace)
-    watch = GraphWatch(domain, namespace)
+    estimate_dir, namespace, domain, graph, watch = _prepare(out, namespace, domain)
     fox = None
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C
     t0 = time.monotonic()

@@ -102,6 +102,7 @@ class CameraVioNode(PipelineNode):
         x = np.asarray(self.params.camera_from_vio, float)
         self.extrinsic = (x[:3], x[3:] / np.linalg.norm(x[3:]))  # the camera in VIO's frame
         self.vio = PoseBuffer()
+        self.lead_ns = int(self.params.max_stamp_lead_s * 1e9)  # further ahead: mis-stamped
         self.waiting: deque = deque()  # (stamp_ns, frame_id, rgb) waiting for their VIO
         self.last_image_ns = -1
         self.image_shape: tuple | None = None  # the stream's, from its first image
@@ -131,8 +132,7 @@ class CameraVioNode(PipelineNode):
             self._malformed("VIO odometry", exc)
             return
         stamp, latest = convert.stamp_to_ns(msg.header.stamp), self.vio.latest_ns
-        lead = int(self.params.max_stamp_lead_s * 1e9)
-        if latest is not None and stamp > latest + lead:
+        if latest is not None and stamp > latest + self.lead_ns:
             self._malformed("VIO odometry", ValueError(
                 f"stamp {stamp} is {(stamp - latest) / 1e9:.1f} s after the previous VIO "
                 f"({latest}), more than max_stamp_lead_s"))
@@ -168,7 +168,7 @@ class CameraVioNode(PipelineNode):
             return
         stamp = convert.stamp_to_ns(msg.header.stamp)
         latest = self.vio.latest_ns
-        if latest is not None and stamp > latest + int(self.params.max_stamp_lead_s * 1e9):
+        if latest is not None and stamp > latest + self.lead_ns:
             self._malformed("image", ValueError(
                 f"stamp {stamp} is {(stamp - latest) / 1e9:.1f} s after the latest VIO "
                 f"({latest}), more than max_stamp_lead_s"))
@@ -206,8 +206,7 @@ class CameraVioNode(PipelineNode):
             pose = self.vio.at(stamp, gap)
             if pose is None:
                 latest = self.vio.latest_ns
-                if latest is not None and stamp > latest + int(self.params.max_stamp_lead_s
-                                                               * 1e9):
+                if latest is not None and stamp > latest + self.lead_ns:
                     self.waiting.popleft()  # came before any VIO, far ahead of it
                     self._malformed("image", ValueError(
                         f"stamp {stamp} is more than max_stamp_lead_s after the VIO"))
