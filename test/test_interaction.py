@@ -36,6 +36,23 @@ def test_push_counts_motion_along_the_true_direction():
     assert I.push_success(truth, np.zeros((T, 3))) is None  # nothing was pushed
 
 
+def test_push_counts_from_the_frame_the_box_entered_the_simulation():
+    """A box the markers first show at frame 10 has NaN before it (dynamics/loop.py,
+    run_take): its push is measured from frame 10, not judged a failure by NaN."""
+    T = 30
+    truth = np.zeros((T, 3))
+    truth[:, 0] = np.linspace(0, 0.5, T)
+    late = truth.copy()
+    late[:10] = np.nan
+    assert I.push_success(late, truth) is True  # 0.33 m along after frame 10
+    still = np.tile(truth[10], (T, 1))
+    still[:10] = np.nan
+    assert I.push_success(still, truth) is False
+    once = np.full((T, 3), np.nan)
+    once[-1] = truth[-1]
+    assert I.push_success(once, truth) is False  # in the simulation for one frame only
+
+
 def test_a_box_the_markers_never_showed_was_not_pushed():
     """The method simulates only the objects the marker estimator saw: a push take whose box
     it never saw scores a failure (it crashed the benchmark on a held-out subject's take)."""

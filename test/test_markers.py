@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from ego_pose_ros.ros.recording import read_recording
+from ego_pose_ros.scene import markers
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
 
 SAMPLES = Path(__file__).resolve().parents[1] / "bags" / "samples"
@@ -32,6 +33,7 @@ def test_marker_poses_match_the_objects(take, per_frame_m):
         p, q = tracker.pose(name)
         assert np.linalg.norm(p - r.objects[name]["position"][-1]) < 0.15, name
         assert abs(np.linalg.norm(q) - 1) < 1e-9 and q[1] == 0.0 and q[2] == 0.0  # upright
+        assert p[2] == markers.FLOOR_Z == r.objects[name]["position"][-1][2]  # on the floor
 
 
 def test_the_perimeter_bound_keeps_every_marker_the_default_detector_keeps():

@@ -53,9 +53,14 @@ def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np
     return out
 
 
+# raised when what marker_tracks computes changes, so that a cache of an earlier one is not
+# read: 2, objects on the floor (scene/markers.py, ObjectTracker)
+OBJECT_TRACKS_VERSION = 2
+
+
 def object_estimates(path: Path, layout: JointLayout, cache_dir: Path) -> dict[str, np.ndarray]:
     """:func:`marker_tracks` of a take, kept in ``cache_dir``."""
-    target = cache_dir / f"{path.name}.objects.npz"
+    target = cache_dir / f"{path.name}.objects-v{OBJECT_TRACKS_VERSION}.npz"
     if target.is_file():
         with np.load(target) as z:
             return {k: z[k] for k in z.files}

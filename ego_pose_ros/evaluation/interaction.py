@@ -3,8 +3,10 @@
 - sit:   the pelvis is supported by the seat: over the seat (inside its footprint, widened
          by SEAT_MARGIN_M) at a seated height (between the seat and SEAT_CLEARANCE_M above
          it), in at least SIT_FRACTION of the frames where the ground truth's pelvis is.
-- push:  the box moved more than PUSH_MIN_M along the direction the true box moved (from the
-         first frame to the last). A method without physics (PoseReg) moves no box.
+- push:  the box moved more than PUSH_MIN_M along the direction the true box moved (the true
+         box from the first frame to the last; the method's from the first frame it was in its
+         simulation, when the marker estimator first saw it, to the last). A method without
+         physics (PoseReg) moves no box.
 - avoid: no obstacle contact: no frame where a humanoid geom penetrates a (true) obstacle by
          more than CONTACT_TOLERANCE_M.
 Other actions (walk) have no interaction: None.
@@ -48,14 +50,19 @@ def sit_success(chair: SceneObject, pelvis: np.ndarray, gt_pelvis: np.ndarray) -
 
 
 def push_success(box_positions: np.ndarray | None, gt_box_positions: np.ndarray) -> bool | None:
-    """``box_positions``: (T, 3) where the method's box was (None: it has none, it never
-    moved). None when the true box did not move PUSH_MIN_M."""
+    """``box_positions``: (T, 3) where the method's box was, NaN in the frames before it was
+    in the method's simulation (None: it has none, it never moved); its motion is counted from
+    the first frame it was there to the last. None when the true box did not move PUSH_MIN_M."""
     true_move = np.asarray(gt_box_positions)[-1, :2] - np.asarray(gt_box_positions)[0, :2]
     if np.linalg.norm(true_move) <= PUSH_MIN_M:
         return None
     if box_positions is None:
         return False
-    moved = np.asarray(box_positions)[-1, :2] - np.asarray(box_positions)[0, :2]
+    b = np.asarray(box_positions, float)
+    b = b[np.isfinite(b[:, :2]).all(axis=1)]
+    if len(b) < 2:
+        return False
+    moved = b[-1, :2] - b[0, :2]
     return bool(moved @ (true_move / np.linalg.norm(true_move)) > PUSH_MIN_M)
 
 

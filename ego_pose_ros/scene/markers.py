@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 from ego_pose_ros.scene.assemble import marker_frame
 from ego_pose_ros.scene.objects import ARUCO_DICTIONARY
 
+FLOOR_Z = 0.0  # the ground plane every object stands on (scene/assemble.py)
 MIN_MARKER_PX = 8.0  # smaller detections are too imprecise to use
 MIN_DIAGONAL_PX = 1.4 * MIN_MARKER_PX  # corner 0 to corner 2 of a kept marker
 # The detector drops a candidate whose contour has fewer points than
@@ -113,8 +114,12 @@ class MarkerPoseEstimator:
 
 
 class ObjectTracker:
-    """Keeps each object's latest estimate; fixed objects average theirs, upright (objects
-    stand on the floor: only yaw is kept, and the height of a fixed object is its mean)."""
+    """Keeps each object's latest estimate; fixed objects average theirs. Objects stand on the
+    floor (z = FLOOR_Z, the simulation's ground plane), upright: only their x, y and yaw are
+    estimated. The marker's height is the least certain of its coordinates (a camera pitch
+    error of 1 deg moves a marker 2 m away by 3.5 cm): placed at the marker's height, a chair
+    sat 4-9 cm in the floor and the simulated pelvis stayed under the seated height in half
+    of the test split's sit takes (docs/RESULTS.md)."""
 
     def __init__(self, models: list[MarkerModel]):
         self.movable = {m.object_name: m.movable for m in models}
@@ -123,16 +128,18 @@ class ObjectTracker:
     def update(self, name: str, position: np.ndarray, quat_wxyz: np.ndarray):
         fwd = Rotation.from_quat(np.asarray(quat_wxyz)[[1, 2, 3, 0]]).apply([1.0, 0.0, 0.0])
         yaw_vec = np.array([fwd[0], fwd[1]])
+        xy = np.asarray(position, float)[:2]
         if self.movable.get(name, False) or name not in self._sum:
-            self._sum[name] = [np.asarray(position, float).copy(), yaw_vec.copy(), 1]
+            self._sum[name] = [xy.copy(), yaw_vec.copy(), 1]
         else:
             s = self._sum[name]
-            s[0] += position
+            s[0] += xy
             s[1] += yaw_vec
             s[2] += 1
         return self.pose(name)
 
     def pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        p, v, n = self._sum[name]
+        xy, v, n = self._sum[name]
         yaw = float(np.arctan2(v[1], v[0]))
-        return p / n, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        p = np.r_[xy / n, FLOOR_Z]
+        return p, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
