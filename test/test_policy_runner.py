@@ -12,12 +12,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from ego_pose_ros.dynamics import objects
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics.loop import objects_at, run_take
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
 from ego_pose_ros.dynamics.reference import TakeReference
 from ego_pose_ros.dynamics.sim import SceneSim
-from ego_pose_ros.scene.objects import SceneObject
+from ego_pose_ros.scene.objects import SceneObject, make_box, make_chair
 
 
 @pytest.fixture(scope="module")
@@ -90,15 +91,67 @@ def test_an_object_seen_later_joins_the_scene_and_the_humanoid_keeps_its_state(r
                                atol=1e-3)  # at rest where it was placed
 
 
-def test_objects_enter_where_first_estimated(refs):
+def test_objects_at_places_each_object_where_its_track_is(refs):
     described = [SceneObject.from_description(d) for d in refs[0].objects]
     name = described[0].name
     track = np.full((10, 4), np.nan)
     track[4:] = [1.0, 2.0, 0.0, 0.5]
-    track[7:] = [9.0, 9.0, 0.0, 0.0]  # later estimates do not move it
     assert objects_at(described, {name: track}, 3) == []
     (obj,) = objects_at(described, {name: track}, 8)
     assert obj.position.tolist() == [1.0, 2.0, 0.0] and obj.yaw == 0.5
+
+
+def _scene_objects():
+    rng = np.random.default_rng(3)
+    return [make_chair(rng), make_box(rng)]
+
+
+def test_a_fixed_object_follows_its_estimate_until_the_root_comes_within_reach():
+    chair, box = _scene_objects()
+    T = 8
+    est = {n: np.full((T, 4), np.nan) for n in (chair.name, box.name)}
+    est[chair.name][2:] = [[3.0 - 0.01 * t, 0.0, 0.0, 0.1] for t in range(2, T)]
+    est[box.name][1:] = [[0.0, 3.0 + 0.5 * t, 0.0, 0.2] for t in range(1, T)]
+    root = np.zeros((T, 2))
+    root[5:, 0] = 3.0 - objects.REACH_M + 0.05  # within reach of the chair from frame 5
+    placed = objects.placement_tracks([chair, box], est, root)
+    c, b = placed[chair.name], placed[box.name]
+    assert np.isnan(c[:2]).all() and np.isnan(b[0]).all()  # not seen yet
+    np.testing.assert_array_equal(c[2:6, 0], [3.0 - 0.01 * t for t in range(2, 6)])
+    assert (c[5:, 0] == c[5, 0]).all()  # settled at frame 5's estimate
+    assert (b[1:] == [0.0, 3.5, 0.0, 0.2]).all()  # the box stays where first seen
+
+
+def test_the_node_s_placer_wants_only_estimates_it_uses():
+    chair, box = _scene_objects()
+    placer = objects.ObjectPlacer([chair, box])
+    assert placer.wants(chair.name) and placer.wants(box.name) and not placer.wants("lamp")
+    placer.observe(box.name, [0.0, 3.0, 0.0], 0.0)
+    assert not placer.wants(box.name)  # the simulation moves it from now on
+    placer.observe(chair.name, [3.0, 0.0, 0.0], 0.0)
+    placer.objects([0.0, 0.0])
+    assert placer.wants(chair.name)
+    placer.objects([2.5, 0.0])
+    assert not placer.wants(chair.name) and placer.settled == {chair.name}
+
+
+def test_a_fixed_object_placed_elsewhere_moves_in_the_simulation(refs, layout):
+    ref = refs[0]
+    chair, _ = _scene_objects()
+    runner = pol.PolicyRunner(None, layout)
+    near = dataclasses.replace(chair, position=np.array([3.0, 0.0, 0.0]), yaw=0.0)
+    runner.reset(ref.kin_qpos[0], [near])
+    sim = runner.sim
+    far = dataclasses.replace(near, position=np.array([3.2, 0.1, 0.0]), yaw=0.3)
+    runner.step(ref.kin_qpos[1], ref.kin_joint_vel[1], ref.phi[1], [far])
+    assert runner.sim is sim  # moved, not rebuilt
+    p, q = runner.sim.object_poses()[chair.name]
+    np.testing.assert_allclose(p, far.position)
+    np.testing.assert_allclose(np.abs(q), np.abs(far.quat_wxyz()), atol=1e-12)
+    # a reset into the kept scene puts it back where that reset asks
+    runner.reset(ref.kin_qpos[0], [near])
+    assert runner.sim is sim
+    np.testing.assert_allclose(runner.sim.object_poses()[chair.name][0], near.position)
 
 
 def test_run_take_with_the_policy(refs, layout, tiny_policy):

@@ -3,7 +3,8 @@
 
 Each take runs as it would online: the regressor's kinematic pose from the take's flow, each
 frame placed on its VIO camera pose (kinematic/infer.py, take_targets), the objects placed
-where the marker-based object-pose estimator first sees them (on the VIO camera pose), the
+from the marker-based object-pose estimator's tracks (on the VIO camera pose; the rule of
+dynamics/objects.py), the
 humanoid started from the kinematic pose of frame 0, and a fall or the fail-safe
 (dynamics/failsafe.py) resetting it to the kinematic pose of that frame. The zero-residual
 row is the same loop with a zero action: plain PD tracking of the same kinematic targets.

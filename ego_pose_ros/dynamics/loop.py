@@ -9,8 +9,9 @@ object's (T, 4) position and yaw as the marker estimator tracks it (NaN until fi
 
 - the start (:func:`start_state`): the kinematic pose of the frame, moving as the kinematic
   pose moves to the next frame;
-- the objects (:func:`objects_at`): each enters the simulation when first seen, placed where
-  the estimator first put it;
+- the objects (dynamics/objects.py): each enters the simulation when first seen; a box stays
+  where it was first put (the simulation moves it), a chair or an obstacle follows its
+  estimate until the kinematic root comes within reach of it;
 - a step: :meth:`PolicyRunner.step` with the frame's kinematic target, the objects seen by
   then and the VIO camera pose the fail-safe checks the head against.
 
@@ -25,6 +26,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ego_pose_ros.dynamics.objects import placement_tracks
 from ego_pose_ros.dynamics.observation import ObjectBatch, observation, observations
 from ego_pose_ros.dynamics.policy import PolicyRunner
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -48,18 +50,16 @@ class TakeTargets(Protocol):
     def num_frames(self) -> int: ...
 
 
-def objects_at(described: list[SceneObject], estimates: dict[str, np.ndarray],
+def objects_at(described: list[SceneObject], placed: dict[str, np.ndarray],
                t: int) -> list[SceneObject]:
-    """The objects estimated by frame t, placed where the estimator put them when first seen."""
+    """The objects simulated at frame t: each whose ``placed`` track (T, 4: position, yaw;
+    dynamics/objects.py, placement_tracks) is finite there, at that pose."""
     out = []
     for obj in described:
-        track = estimates.get(obj.name)
-        if track is None:
-            continue
-        seen = np.flatnonzero(np.isfinite(track[:t + 1, 0]))
-        if seen.size:
-            first = track[seen[0]]
-            out.append(dataclasses.replace(obj, position=first[:3].copy(), yaw=float(first[3])))
+        track = placed.get(obj.name)
+        if track is not None and np.isfinite(track[t, 0]):
+            out.append(dataclasses.replace(obj, position=track[t, :3].copy(),
+                                           yaw=float(track[t, 3])))
     return out
 
 
@@ -89,16 +89,17 @@ class TakeLoop:
         checks the head against; by default the targets' own."""
         self.runner, self.targets, self.estimates = runner, targets, estimates
         self.described = [SceneObject.from_description(d) for d in targets.objects]
+        self.placed = placement_tracks(self.described, estimates, targets.kin_qpos[:, :2])
         self.camera = camera if camera is not None else (targets.vio_position,
                                                          targets.vio_quat)
         self.t = 0
         self._objects: dict[int, list[SceneObject]] = {}
 
     def objects(self, t: int) -> list[SceneObject]:
-        """The objects seen by frame t (the same list for every frame until the next one
-        is seen: computed once per frame of the take)."""
+        """The objects simulated at frame t, where they are placed then (computed once per
+        frame of the take)."""
         if t not in self._objects:
-            self._objects[t] = objects_at(self.described, self.estimates, t)
+            self._objects[t] = objects_at(self.described, self.placed, t)
         return self._objects[t]
 
     def start(self, t: int) -> None:

@@ -235,6 +235,7 @@ class PolicyRunner:
         from it)."""
         objects = list(objects or [])
         self.sim = self._scene(objects)
+        self._place_fixed(objects)  # a kept scene's fixed objects may have moved since
         q = self.layout.check_qpos(initial_qpos)
         v = np.zeros(self.layout.nv) if initial_qvel is None else np.asarray(initial_qvel, float)
         self.sim.reset(q, v, self._poses(objects))
@@ -242,10 +243,20 @@ class PolicyRunner:
         self._camera_prev = None if camera is None else np.asarray(camera[0], float).copy()
 
     def sync_objects(self, objects: list[SceneObject]) -> None:
-        """Bring the objects the simulation holds in line with ``objects`` (an object seen
-        for the first time enters it)."""
+        """Bring the objects the simulation holds in line with ``objects``: an object seen
+        for the first time enters it, a fixed object placed elsewhere moves there (a box
+        stays where the simulation has it)."""
         if {o.name for o in objects} != set(self.sim.names):
             self._rebuild(list(objects))
+        else:
+            self._place_fixed(objects)
+
+    def _place_fixed(self, objects: list[SceneObject]) -> None:
+        for o in objects:
+            pose = self.sim.fixed_poses.get(o.name)
+            if pose is not None and (o.yaw != pose[1] or not np.array_equal(o.position,
+                                                                             pose[0])):
+                self.sim.place_fixed(o)
 
     def _rebuild(self, objects: list[SceneObject]) -> None:
         """An object seen for the first time: the scene again with it, the humanoid and the
@@ -256,6 +267,7 @@ class PolicyRunner:
         poses = self._poses(objects)
         poses.update({n: p for n, p in kept.items() if n in poses})
         self.sim = self._scene(objects)
+        self._place_fixed(objects)
         self.sim.reset(qpos, qvel, poses)
 
     def observation(self, kin_qpos: np.ndarray, kin_joint_vel: np.ndarray,

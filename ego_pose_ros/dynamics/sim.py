@@ -1,7 +1,8 @@
 """The simulated scene of a take: the humanoid under PD control among the take's objects.
 
-Chairs and obstacles are fixed bodies where the scene was built; a box is a free body that
-the humanoid can push. Used by the training environment (objects where they truly are) and by
+Chairs and obstacles are fixed bodies, where the scene was built until :meth:`SceneSim.place_fixed`
+moves one (the estimate of an object the camera nears: dynamics/objects.py); a box is a free
+body that the humanoid can push. Used by the training environment (objects where they truly are) and by
 the inference runner (objects where the object-pose estimator put them).
 """
 
@@ -50,6 +51,19 @@ class SceneSim:
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
         self._pelvis = self.model.body("pelvis").id
+        # where each fixed object is (position, yaw), as built or last placed
+        self.fixed_poses = {o.name: (np.asarray(o.position, float).copy(), float(o.yaw))
+                            for o in self.objects if not o.movable}
+
+    def place_fixed(self, obj: SceneObject) -> None:
+        """Move the fixed object ``obj.name`` to ``obj``'s position and yaw. The model is this
+        simulation's own (a runner's: not one shared with ``model_from``), since a fixed
+        body's place is part of the model."""
+        b = self.object_layout.body_ids[self.names.index(obj.name)]
+        self.model.body_pos[b] = obj.position
+        self.model.body_quat[b] = obj.quat_wxyz()
+        self.fixed_poses[obj.name] = (np.asarray(obj.position, float).copy(), float(obj.yaw))
+        mujoco.mj_kinematics(self.model, self.data)
 
     @property
     def names(self) -> tuple[str, ...]:

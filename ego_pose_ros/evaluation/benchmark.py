@@ -1,7 +1,8 @@
 """`ego_pose evaluate`: PoseReg, EgoPose, ours and ours fine-tuned on a split, in one harness.
 
 Every method runs a take as it would online (dynamics/evaluate.py): the shipped regressor's
-kinematic pose from the take's flow, the objects where the marker estimator first puts them,
+kinematic pose from the take's flow, the objects placed from the marker estimator's tracks
+(dynamics/objects.py),
 falls reset to the kinematic pose. PoseReg is that kinematic pose itself; EgoPose and ours
 run their policy in the simulator; ours fine-tuned first fine-tunes ours on the take's own
 recording (sensors only: VIO and images, no ground truth; dynamics/finetune.py) and then runs

@@ -22,15 +22,16 @@ Parameters:
   objects_file (string, "")  the object catalog (YAML, scene/catalog.py), for live input
       without /take/info: the objects' shapes from the start
 Per kinematic frame: one control step of the simulation (dynamics/policy.py, PolicyRunner).
-Objects enter the simulation where the estimator first puts them (an object's pose
-subscription is dropped then). A fall (head below 0.6 m or pelvis below 0.3 m) or the
+Objects enter the simulation when the estimator first sees them, by the rule of scoring and
+fine-tuning (dynamics/objects.py, ObjectPlacer): a box where it was first seen, a chair or an
+obstacle following its estimate until the kinematic root comes within REACH_M (1 m) of it
+(an object's pose subscription is dropped once its estimates are no longer used). A fall (head below 0.6 m or pelvis below 0.3 m) or the
 fail-safe (root tilt against the kinematic pose, head camera against VIO; the thresholds of
 the checkpoint's environment) resets the humanoid to the kinematic pose; each is counted.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ego_pose_ros.dynamics.objects import ObjectPlacer
 from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
 from ego_pose_ros.geometry import object_yaw
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -89,7 +91,7 @@ class PhysicsPolicyNode(PipelineNode):
             self.checkpoint = ""
         self.needs_phi = self.runner.mean is not None
         self.objects: list[SceneObject] = []
-        self.estimates: dict[str, tuple] = {}
+        self.placer = ObjectPlacer([])
         self.started = False
         self.joints: dict[int, tuple] = {}
         self.roots: dict[int, tuple] = {}
@@ -107,7 +109,7 @@ class PhysicsPolicyNode(PipelineNode):
         self.skeleton_pub = self.create_publisher(MarkerArray, "ego/pose/skeleton",
                                                   qos.PIPELINE)
         self.sim_object_pubs: dict[str, object] = {}
-        self.object_subs: dict[str, object] = {}  # until each object has its first estimate
+        self.object_subs: dict[str, object] = {}  # while each object's estimates are used
         self.create_subscription(JointState, "ego/kinematic/joint_states", self.on_joints,
                                  qos.PIPELINE)
         self.create_subscription(PoseStamped, "ego/kinematic/root", self.on_root, qos.PIPELINE)
@@ -144,10 +146,11 @@ class PhysicsPolicyNode(PipelineNode):
 
     def set_objects(self, described: list[dict]) -> None:
         """The objects to simulate (from /take/info or the catalog), each entering the
-        simulation where the estimator first puts it."""
+        simulation when the estimator first sees it."""
         objects = [SceneObject.from_description({"position": [0.0, 0.0, 0.0], "yaw": 0.0,
                                                  **d}) for d in described]
         self.objects = objects
+        self.placer = ObjectPlacer(objects)
         for obj in self.objects:
             self.object_subs[obj.name] = self.create_subscription(
                 PoseStamped, f"ego/objects/{obj.name}/pose",
@@ -156,14 +159,16 @@ class PhysicsPolicyNode(PipelineNode):
                 PoseStamped, f"ego/sim/objects/{obj.name}/pose", qos.PIPELINE)
 
     def on_object(self, name: str, msg: PoseStamped) -> None:
-        if name in self.estimates:
-            return  # objects enter the simulation where they are first seen
+        if not self.placer.wants(name):
+            return
         try:
-            self.estimates[name] = convert.pose_to_arrays(msg.pose)
+            pos, quat = convert.pose_to_arrays(msg.pose)
         except convert.ConversionError as exc:
             self._malformed(f"pose of {name}", exc)
             return
-        self.destroy_subscription(self.object_subs.pop(name))  # later estimates are not used
+        self.placer.observe(name, pos, object_yaw(quat))
+        if not self.placer.wants(name) and name in self.object_subs:
+            self.destroy_subscription(self.object_subs.pop(name))  # later ones are not used
 
     def on_head(self, msg: PoseStamped) -> None:
         try:
@@ -223,20 +228,11 @@ class PhysicsPolicyNode(PipelineNode):
                 d.pop(min(d))
 
     # -- simulation --------------------------------------------------------------------
-    def _placed_objects(self) -> list[SceneObject]:
-        out = []
-        for obj in self.objects:
-            if obj.name in self.estimates:
-                pos, quat = self.estimates[obj.name]
-                out.append(dataclasses.replace(obj, position=np.asarray(pos, float).copy(),
-                                               yaw=float(object_yaw(quat))))
-        return out
-
     def step(self, stamp: int, q_bar: np.ndarray, joint_vel: np.ndarray, phi,
              camera=None) -> None:
         """One frame; ``camera``: the frame's VIO camera pose, None if it has not come."""
         t0 = time.perf_counter()
-        objects = self._placed_objects()
+        objects = self.placer.objects(q_bar[:2])
         if not self.started:
             # moving with the kinematic hinge velocities (the root's need a second frame)
             qvel = np.zeros(self.layout.nv)
