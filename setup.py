@@ -54,7 +54,7 @@ setup(
     description="Online egocentric 3D full-body pose and object interaction with a "
                 "MuJoCo-simulated humanoid, as ROS 2 nodes.",
     license="MIT",
-    extras_require={"test": ["pytest>=8", "websockets>=12"]},
+    extras_require={"test": ["pytest>=8", "websockets>=12"], "ray": ["ray>=2.40"]},
     entry_points={
         "console_scripts": [
             "ego_pose = ego_pose_ros.cli:main",

@@ -13,6 +13,8 @@ import os
 import sys
 from pathlib import Path
 
+from ego_pose_ros.cluster import LOCAL, RayError  # no Ray until a verb is given --ray
+
 
 def _inspect_motion(args: argparse.Namespace) -> int:
     from ego_pose_ros.humanoid.model import load_model
@@ -135,12 +137,13 @@ def _generate(args: argparse.Namespace) -> int:
     config = GenerateConfig(
         bvh_dir=args.bvh_dir, out=args.out, takes=args.takes, seed=args.seed,
         actions=tuple(a for a in args.actions.split(",") if a), workers=args.workers,
+        ray=args.ray,
         width=args.size[0], height=args.size[1], compressed=not args.raw_images,
         vio_noise=not args.no_vio_noise,
         turns_dir=None if args.no_real_turns else (args.turns_dir or GenerateConfig.turns_dir))
     try:
         manifest = generate(config, progress=not args.quiet)
-    except GenerateError as exc:
+    except (GenerateError, RayError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     takes = manifest["takes"]
@@ -211,11 +214,13 @@ def _train_policy(args: argparse.Namespace) -> int:
         refs = reference_paths(args.data, "train", args.kinematic, progress=not args.quiet,
                                split_key=config.split_key)
         command = "ego_pose " + " ".join(sys.argv[1:]) if sys.argv[1:] else "train-policy"
+        if args.workers is not None:
+            config = dataclasses.replace(config, workers=args.workers)
         summary = train_policy(refs, args.out, config, resume=args.resume, meta={
             "command": command, "data": str(args.data), "train_takes": len(refs),
             "kinematic_checkpoint": str(args.kinematic or "shipped")},
-            init_from=args.init_from)
-    except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
+            init_from=args.init_from, ray=args.ray)
+    except (ValueError, RecordingError, CheckpointError, FileNotFoundError, RayError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(json.dumps({k: v for k, v in summary.items() if k != "history"}))
@@ -300,6 +305,22 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_scaling(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from ego_pose_ros.evaluation.scaling import format_scaling, scaling
+
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            result = scaling(Path(tmp), args.iterations, args.samples_per_iter,
+                             log=(lambda *_: None) if args.json else print)
+    except (RayError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=1) if args.json else format_scaling(result))
+    return 0
+
+
 def _soak(args: argparse.Namespace) -> int:
     from ego_pose_ros.evaluation.run import RunError
     from ego_pose_ros.evaluation.soak import format_soak, soak
@@ -362,8 +383,9 @@ def _evaluate(args: argparse.Namespace) -> int:
                                     args.kinematic, command=command,
                                     log=(lambda *_: None) if args.quiet else print,
                                     cross_subject=args.cross_subject, rfc=args.rfc,
-                                    imitation=args.imitation)
-    except (ValueError, RecordingError, CheckpointError, FileNotFoundError) as exc:
+                                    imitation=args.imitation, ray=args.ray,
+                                    ray_workers=args.ray_workers)
+    except (ValueError, RecordingError, CheckpointError, FileNotFoundError, RayError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(Path(args.out) / "RESULTS.md")
@@ -447,6 +469,13 @@ def _policy_on_split(p: argparse.ArgumentParser, default_policy: str, default_sp
     p.add_argument("--split", default=default_split, choices=("train", "test", "all"))
 
 
+def _add_ray(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--ray", nargs="?", const=LOCAL, metavar="ADDRESS",
+                   help=f"{what}: --ray alone starts Ray on this machine, --ray auto joins "
+                        "the cluster this machine belongs to, --ray ray://HOST:10001 a "
+                        "remote one (docs/SCALING.md)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ego_pose",
@@ -475,7 +504,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, required=True, help="random seed")
     p.add_argument("--actions", default="sit,push,avoid,walk",
                    help="comma-separated actions, cycled over the takes (default: all four)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="worker processes (default 1); with --ray, Ray actors (0: one per "
+                        "CPU of the cluster)")
+    _add_ray(p, "make the takes on Ray actors")
     p.add_argument("--size", type=_size, default=(160, 120), metavar="WxH",
                    help="camera image size (default 160x120)")
     p.add_argument("--raw-images", action="store_true",
@@ -525,6 +557,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init-from", help="start a new run from this checkpoint's networks (same "
                                        "variant; e.g. the imitation run's, "
                                        "config/train_policy_imitation.yaml)")
+    p.add_argument("--workers", type=int,
+                   help="rollout workers (overrides the config's workers)")
+    _add_ray(p, "run the rollout workers as Ray actors (the same samples and checkpoint)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_policy)
 
@@ -620,6 +655,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fine-tuning ablation on the first N takes of each action (default 1)")
     p.add_argument("--no-finetune", action="store_true",
                    help="skip fine-tuning (no ours_finetuned row, no ablation)")
+    _add_ray(p, "fine-tune and score the takes on Ray actors")
+    p.add_argument("--ray-workers", type=int,
+                   help="with --ray: actors (default: one per CPU of the cluster)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_evaluate)
 
@@ -720,6 +758,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-training", action="store_true", help="skip the training speeds")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_bench)
+
+    p = verbs.add_parser(
+        "bench-scaling", help="PPO samples/s on Ray against the process pool, and a projection",
+        description="PPO on the sample takes with the shipped policy's settings: the process "
+                    "pool and a local Ray with 1 and 2 workers, Ray's overhead, and the "
+                    "samples/s a larger node would give (docs/SCALING.md).")
+    p.add_argument("--iterations", type=int, default=5, help="per run (default 5)")
+    p.add_argument("--samples-per-iter", type=int, default=8192, help="default 8192")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_bench_scaling)
 
     p = verbs.add_parser(
         "build-humanoid", help="regenerate the humanoid MJCF from the CMU skeleton",

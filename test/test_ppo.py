@@ -180,7 +180,7 @@ def test_a_worker_returns_each_environment_s_steps_contiguously(sample_refs):
     import multiprocessing as mp
     import threading
 
-    from ego_pose_ros.dynamics.ppo import _worker, imitation_env
+    from ego_pose_ros.dynamics.rollout import _worker, imitation_env
 
     make = functools.partial(imitation_env, [str(p) for p in sample_refs], "ours",
                              EnvConfig(horizon=8).to_dict())
@@ -212,7 +212,8 @@ def test_a_worker_returns_each_environment_s_steps_contiguously(sample_refs):
 def test_an_in_process_rollout_thread_collects_what_a_worker_process_does(sample_refs):
     import functools
 
-    from ego_pose_ros.dynamics.ppo import WorkerPool, _numpy_weights, imitation_env
+    from ego_pose_ros.dynamics.ppo import _numpy_weights
+    from ego_pose_ros.dynamics.rollout import WorkerPool, imitation_env
 
     cfg = PPOConfig(variant="ours_rfc", hidden=(16, 16), wrench_log_std=-0.7)
     make_env = functools.partial(imitation_env, [str(sample_refs[0])], cfg.variant,

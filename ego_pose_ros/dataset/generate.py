@@ -49,6 +49,9 @@ class GenerateConfig:
     seed: int
     actions: tuple[str, ...] = ("sit", "push", "avoid", "walk")
     workers: int = 1
+    ray: str | None = None
+    """Make the takes on Ray actors, on this machine ("local") or a cluster (its address;
+    ego_pose_ros/cluster.py), ``workers`` of them (0: one per CPU of the cluster)."""
     width: int = 160
     height: int = 120
     compressed: bool = True
@@ -204,6 +207,12 @@ def make_take(job: tuple[dict, dict]) -> dict:
     return done
 
 
+def _ray_take(_state, job: tuple[dict, dict]) -> dict:
+    """:func:`make_take` on a Ray actor (whose state is the worker's own, set up by
+    :func:`_init_worker`)."""
+    return make_take(job)
+
+
 # -- the command ---------------------------------------------------------------------
 
 def generate(config: GenerateConfig, progress: bool = True) -> dict:
@@ -291,7 +300,13 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
         _write_json_atomic(manifest_path, manifest)
         bar.update(1)
 
-    if config.workers <= 1:
+    if config.ray is not None:
+        from ego_pose_ros.cluster import actor_map
+
+        for result in actor_map(_init_worker, (str(bvh_dir), config.turns_dir), _ray_take,
+                                jobs, config.workers or None, config.ray, ordered=False):
+            finish(result)
+    elif config.workers <= 1:
         for job in jobs:
             finish(make_take(job))
     else:

@@ -1,6 +1,7 @@
 """`ego_pose train-policy`: PPO for the physics policy (ours, or the EgoPose baseline).
 
-Per iteration, ``workers`` processes each collect ``samples_per_iter / workers`` control steps
+Per iteration, ``workers`` processes (dynamics/rollout.py; or Ray actors with ``--ray``:
+ego_pose_ros/cluster.py) each collect ``samples_per_iter / workers`` control steps
 with the current policy (Gaussian, fixed log std, the mean evaluated with numpy), stepping
 ``envs_per_worker`` environments together (EgoPoseVectorEnv), and send back observations,
 actions, rewards and flags, each environment's steps contiguous. The
@@ -21,10 +22,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import multiprocessing as mp
 import os
 import platform
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
@@ -36,10 +35,11 @@ import torch
 from ego_pose_ros.atomic import replacing
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.env import EgoPoseEnv, EgoPoseVectorEnv, EnvConfig
+from ego_pose_ros.dynamics.env import EnvConfig
 from ego_pose_ros.dynamics.failsafe import FailSafe
 from ego_pose_ros.dynamics.reference import TARGETS, TakeReference
 from ego_pose_ros.dynamics.reward import TERMS
+from ego_pose_ros.dynamics.rollout import END_REASONS, WorkerPool, imitation_env
 
 
 @dataclass(frozen=True)
@@ -186,169 +186,6 @@ class RunningStats:
         self.count = total
 
 
-# -- rollout workers -------------------------------------------------------------------------
-def imitation_env(ref_paths: list[str], variant: str, env_cfg: dict,
-                  targets: str = "kinematic") -> EgoPoseEnv:
-    """The training environment over the given take references (built in each worker),
-    tracking their kinematic targets or (``targets="truth"``) their ground truth."""
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
-
-    layout = JointLayout.from_model(load_model())
-    refs = [TakeReference.load(Path(p)) for p in ref_paths]
-    if targets == "truth":
-        refs = [r.with_true_targets(layout) for r in refs]
-    return EgoPoseEnv(refs, layout, variant, EnvConfig.from_dict(env_cfg))
-
-
-def vectorised(env, num_envs: int):
-    """``num_envs`` copies of the environment stepped in one batch: the training
-    environment's EgoPoseVectorEnv, an environment's own ``vectorised`` (fine-tuning's), or
-    any other alone, through gymnasium's SyncVectorEnv."""
-    import gymnasium as gym
-
-    if isinstance(env, EgoPoseEnv):
-        return EgoPoseVectorEnv(env, num_envs)
-    if hasattr(env, "vectorised"):  # fine-tuning's copies of one take
-        return env.vectorised(num_envs)
-    return gym.vector.SyncVectorEnv([lambda: env],
-                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
-
-
-END_REASONS = ("window_end", "fall", "failsafe", "lost")  # why an episode ended
-
-
-def _step_values(info: dict, done: np.ndarray, names) -> tuple[np.ndarray, np.ndarray]:
-    """(reward terms (K, len(names)), end reasons (K,): an index into END_REASONS, which is
-    only meaningful where an episode ended) of the step a vector environment just took.
-    gymnasium's vector environments keep the step's info of an environment they reset in the
-    same step under ``final_info``."""
-    final = info.get("final_info") if done.any() else None
-
-    def value(get):
-        if final is None:
-            return get(info)
-        try:
-            now = get(info)
-        except KeyError:  # every environment was reset
-            return get(final)
-        return np.where(done, get(final), now)
-
-    terms = np.stack([value(lambda d, t=t: d["reward_terms"][t]) for t in names], axis=-1)
-    reason = np.zeros(len(done), int)
-    for code, key in ((3, "lost"), (2, "failsafe"), (1, "fell")):  # a fall names the end
-        flags = value(lambda d, k=key: np.asarray(d.get(k, np.zeros(len(done), bool))))
-        reason = np.where(np.asarray(flags, bool), code, reason)
-    return terms, reason
-
-
-def _worker(conn, make_env, seed: int, envs_per_worker: int = 1,
-            own_process: bool = True) -> None:
-    from threadpoolctl import threadpool_limits
-
-    if own_process:
-        # one thread each for torch and numpy's BLAS: the workers already fill the cores, and
-        # the batched policy products on BLAS threads beside another worker halved the rollout
-        # rate
-        torch.set_num_threads(1)
-        threadpool_limits(1)
-    env = make_env()
-    names = env.reward_term_names
-    venv = vectorised(env, envs_per_worker)
-    # an environment whose reward depends on the policy's mean (fine-tuning's action term)
-    # is told the means (K, A) before each step
-    observe = getattr(venv, "observe_policy_mean", None)
-    K, A = venv.num_envs, env.action_space.shape[0]
-    rng = np.random.default_rng(seed)
-    obs, _ = venv.reset(seed=seed)
-    ep_ret, ep_len = np.zeros(K), np.zeros(K, int)
-    while True:
-        msg = conn.recv()
-        if msg is None:
-            break
-        weights, mean, var, clip, log_std, n = msg
-        std = np.exp(np.asarray(log_std, float))
-        # float32, the torch network's precision (NumpyMLP); the observations are float32
-        mlp = pol.NumpyMLP(weights, np.float32)
-        norm = pol.Normaliser(np.float32(mean), np.float32(var), clip)
-        # time-major while collecting; each environment's steps are made contiguous at the end
-        T, D = -(-n // K), obs.shape[1]
-        buf = {"obs": np.empty((T, K, D), np.float32), "next_obs": np.empty((T, K, D), np.float32),
-               "act": np.empty((T, K, A), np.float32), "rew": np.empty((T, K)),
-               "term": np.zeros((T, K)), "end": np.zeros((T, K)),
-               "terms": np.empty((T, K, len(names)))}
-        episodes = []
-        t0 = time.perf_counter()
-        for k in range(T):
-            mu = mlp(norm(obs)).astype(float)
-            if observe is not None:
-                observe(mu)
-            a = mu + std * rng.standard_normal((K, A))
-            nobs, r, term, trunc, info = venv.step(a)
-            done = term | trunc
-            buf["obs"][k], buf["act"][k], buf["rew"][k] = obs, a, r
-            buf["next_obs"][k] = nobs
-            buf["terms"][k], reason = _step_values(info, done, names)
-            buf["term"][k], buf["end"][k] = term, done
-            ep_ret += r
-            ep_len += 1
-            for i in np.flatnonzero(done):
-                buf["next_obs"][k, i] = info["final_obs"][i]  # the episode's own last one
-                episodes.append((float(ep_ret[i]), int(ep_len[i]), bool(reason[i] == 1),
-                                 END_REASONS[int(reason[i]) if term[i] else 0]))
-                ep_ret[i], ep_len[i] = 0.0, 0
-            obs = nobs
-        buf["end"][-1] = 1.0
-        out = {key: np.swapaxes(v, 0, 1).reshape(T * K, *v.shape[2:]) for key, v in buf.items()}
-        out["episodes"] = episodes
-        out["term_names"] = names
-        out["seconds"] = time.perf_counter() - t0
-        conn.send(out)
-
-
-class WorkerPool:
-    """``make_env``: a picklable callable (a module-level function or a partial of one) that
-    builds a worker's environment. ``workers`` 0: one rollout thread in this process (the
-    same samples as one worker process, without the seconds a process takes to start: tiny
-    runs, such as the tests' fine-tunings)."""
-
-    def __init__(self, make_env, workers: int, seed: int, envs_per_worker: int = 1):
-        ctx = mp.get_context("spawn")
-        self.conns, self.procs = [], []
-        if workers == 0:
-            parent, child = ctx.Pipe()
-            t = threading.Thread(target=_worker, args=(child, make_env, seed * 1000,
-                                                       envs_per_worker, False), daemon=True)
-            t.start()
-            self.conns.append(parent)
-            self.procs.append(t)
-        for w in range(workers):
-            parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker,
-                            args=(child, make_env, seed * 1000 + w, envs_per_worker),
-                            daemon=True)
-            p.start()
-            self.conns.append(parent)
-            self.procs.append(p)
-
-    def collect(self, weights, mean, var, clip, log_std, total: int) -> list[dict]:
-        n = int(np.ceil(total / len(self.conns)))
-        for c in self.conns:
-            c.send((weights, mean, var, clip, log_std, n))
-        return [c.recv() for c in self.conns]
-
-    def close(self) -> None:
-        for c in self.conns:
-            try:
-                c.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-        for p in self.procs:
-            p.join(timeout=5)
-            if p.is_alive() and isinstance(p, mp.process.BaseProcess):
-                p.kill()
-
-
 # -- training --------------------------------------------------------------------------------
 def widened(payload: dict, obs_layout) -> tuple[dict, slice | None]:
     """A starting policy for a run whose observation layout is ``obs_layout``: the payload
@@ -452,11 +289,12 @@ def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv
 
 def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
                  log=print, meta: dict | None = None,
-                 init_from: str | Path | None = None) -> dict:
+                 init_from: str | Path | None = None, ray: str | None = None) -> dict:
     """Imitation training (stage 2) over the take references ``ref_paths``. The EgoPose
     baseline's action is centred on the mean true pose of these takes (its a_ref).
     ``init_from``: a checkpoint of the same variant and state whose networks and observation
-    statistics a new run starts from (the kinematic run after an imitation run)."""
+    statistics a new run starts from (the kinematic run after an imitation run). ``ray``:
+    see :func:`train_ppo`."""
     env_config = cfg.env_config()
     if cfg.variant == "egopose":
         env_config = dataclasses.replace(env_config, action_ref=tuple(
@@ -474,7 +312,7 @@ def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume:
                              f"a {cfg.variant} run")
         meta = {**(meta or {}), "init_from": str(init_from)}
     return train_ppo(make_env, out, cfg, _plain(env_config.to_dict()), resume, log, meta,
-                     start_from)
+                     start_from, ray)
 
 
 def mean_joint_angles(ref_paths: list[Path]) -> np.ndarray:
@@ -493,10 +331,12 @@ def mean_joint_angles(ref_paths: list[Path]) -> np.ndarray:
 
 def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
               resume: bool = False, log=print, meta: dict | None = None,
-              start_from: dict | None = None) -> dict:
+              start_from: dict | None = None, ray: str | None = None) -> dict:
     """PPO on the environments ``make_env`` builds. ``env_config``: the physics settings the
     checkpoint's users simulate with. ``start_from``: a policy payload whose networks and
-    observation statistics the run starts from (fine-tuning)."""
+    observation statistics the run starts from (fine-tuning). ``ray``: run the rollout
+    workers as Ray actors, on this machine ("local") or the cluster at this address (None:
+    worker processes here)."""
     out = Path(out)
     torch.set_num_threads(1 if cfg.parallel_update else cfg.threads)
     # the value and the policy updates are independent given the iteration's samples
@@ -539,8 +379,13 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
         start_iter, elapsed_before = payload["iteration"], payload["wall_seconds"]
         log(f"resuming {out} at iteration {start_iter} ({elapsed_before / 60:.1f} min spent)")
         torch.manual_seed(cfg.seed + start_iter)
-    pool = WorkerPool(make_env, cfg.workers, cfg.seed + 7919 * start_iter,
-                      cfg.envs_per_worker)
+    seed = cfg.seed + 7919 * start_iter
+    if ray is None:
+        pool = WorkerPool(make_env, cfg.workers, seed, cfg.envs_per_worker)
+    else:  # the same workers as Ray actors (ego_pose_ros/cluster.py)
+        from ego_pose_ros.cluster import RayWorkerPool
+
+        pool = RayWorkerPool(make_env, cfg.workers, seed, cfg.envs_per_worker, ray)
     names = probe.reward_term_names
     t_start = time.perf_counter()
     it = start_iter

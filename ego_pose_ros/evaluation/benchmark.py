@@ -231,17 +231,29 @@ class Harness:
         return video, strip
 
 
+def _quiet(*_) -> None:
+    """The log of a harness on a Ray actor (the driver logs each take)."""
+
+
+def _take_job(harness: Harness, job: tuple) -> dict:
+    """:meth:`Harness.take` of one job on a Ray actor."""
+    return harness.take(*job)
+
+
 def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                        config: BenchmarkConfig = BenchmarkConfig(),
                        policy: str | Path | None = None, egopose: str | Path | None = None,
                        kinematic: str | Path | None = None, command: str = "",
                        log=print, cross_subject: str | Path | None = None,
                        rfc: str | Path | None = None,
-                       imitation: str | Path | None = None) -> dict:
+                       imitation: str | Path | None = None, ray: str | None = None,
+                       ray_workers: int | None = None) -> dict:
     """``cross_subject``: the results.json of a cross-subject run (``split_key``
     "cross_subject_split", its own models), shown as this run's cross-subject table;
     ``rfc``: an ours_rfc checkpoint, run as one more method; ``imitation``: a policy trained
-    on true targets, run on the truth (the ground_truth_policy row)."""
+    on true targets, run on the truth (the ground_truth_policy row); ``ray``: the takes on
+    ``ray_workers`` Ray actors (ego_pose_ros/cluster.py), each with its own harness, on this
+    machine ("local") or a cluster (its address), the same per-take files and numbers."""
     data_dir, out = Path(data_dir), Path(out)
     cross_run = _cross_subject_run(cross_subject) if cross_subject else None
     out.mkdir(parents=True, exist_ok=True)
@@ -265,10 +277,11 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     by_name = {Path(r).name.split(".")[0]: r for r in refs}
     seed_by_name = {Path(r).name.split(".")[0]: r for r in seed_refs}
     refs = [by_name[p.name] for p in paths]
-    harness = Harness(data_dir, out, config, policy, egopose, kinematic, log, rfc, imitation)
+    harness_args = (data_dir, out, config, policy, egopose, kinematic, log, rfc, imitation)
+    harness = Harness(*harness_args)
     per_action_seen: dict[str, int] = {}
     first_of_action: set[str] = set()
-    entries = []
+    jobs = []
     for k, (path, ref_path) in enumerate(zip(paths, refs)):
         action = manifest[path.name]["action"]
         n = per_action_seen.get(action, 0)
@@ -279,7 +292,16 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                                                 and n < config.ablation_takes) else ()
         log(f"[{k + 1}/{len(paths)}] {path.name} ({action})"
             + (" with the fine-tuning ablation" if variants else ""))
-        entry = harness.take(path, ref_path, variants, seed_by_name[path.name])
+        jobs.append((path, ref_path, variants, seed_by_name[path.name]))
+    if ray is None:
+        done = (harness.take(*job) for job in jobs)
+    else:
+        from ego_pose_ros.cluster import actor_map
+
+        done = actor_map(Harness, harness_args[:6] + (_quiet,) + harness_args[7:], _take_job,
+                         jobs, ray_workers, ray)
+    entries = []
+    for (path, *_), entry in zip(jobs, done):
         entry["cross_subject_split"] = manifest[path.name].get("cross_subject_split")
         entry["subject"] = manifest[path.name].get("subject")
         entries.append(entry)
