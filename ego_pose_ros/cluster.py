@@ -98,6 +98,9 @@ class RayWorkerPool:
             raise ValueError(f"a Ray rollout needs workers >= 1, found {workers}")
         connect(address)
         ray = _ray()
+        if workers > cluster_cpus():  # the extra actors would wait for a CPU forever
+            raise RayError(f"{workers} rollout workers need {workers} CPUs, the cluster has "
+                           f"{cluster_cpus()}")
         actor = ray.remote(num_cpus=1)(_rollout_actor_class())
         self.actors = [actor.remote(make_env, worker_seed(seed, w), envs_per_worker)
                        for w in range(workers)]
@@ -117,11 +120,11 @@ class RayWorkerPool:
 
 
 def actor_map(make_state: Callable, args: tuple, job: Callable, items: Iterable,
-              workers: int | None = None, address: str = LOCAL,
-              ordered: bool = True) -> Iterator:
-    """``job(state, item)`` for every item, on ``workers`` Ray actors (default: one per CPU
-    of the cluster), each holding ``make_state(*args)`` (built once per actor); the results
-    in the items' order (``ordered``) or as they finish."""
+              workers: int | None = None, address: str = LOCAL, ordered: bool = True,
+              cpus: int = 1) -> Iterator:
+    """``job(state, item)`` for every item, on ``workers`` Ray actors of ``cpus`` CPUs each
+    (default: as many as the cluster's CPUs hold), each holding ``make_state(*args)`` (built
+    once per actor); the results in the items' order (``ordered``) or as they finish."""
     connect(address)
     ray = _ray()
     from ray.util import ActorPool
@@ -129,9 +132,12 @@ def actor_map(make_state: Callable, args: tuple, job: Callable, items: Iterable,
     items = list(items)
     if not items:
         return iter(())
-    n = max(1, min(workers or cluster_cpus() or 1, len(items)))
+    have = cluster_cpus()
+    if cpus > have:  # the actors would wait for CPUs forever
+        raise RayError(f"each Ray actor needs {cpus} CPUs, the cluster has {have}")
+    n = max(1, min(workers or have // cpus, len(items)))
 
-    @ray.remote(num_cpus=1)
+    @ray.remote(num_cpus=cpus)
     class _Actor:
         def __init__(self):
             self.state = make_state(*args)

@@ -86,3 +86,28 @@ def walk_falls(layout: JointLayout, motions: list[tuple[str, np.ndarray, np.ndar
         per[name] = falls
         frames += len(qpos)
     return WalkFalls(sum(per.values()), frames / FPS, per)
+
+
+def physics_check(model: mujoco.MjModel) -> dict:
+    """Whether the body stands and walks under plain PD (`ego_pose build-humanoid --check
+    --json`): ``stands_s``
+    for two neutral poses, the T-pose and the shipped walks' mean posture (straight legs), and
+    ``gt_walk_falls``, falls of PD tracking of every shipped walk's own poses."""
+    from ego_pose_ros.dataset.poses import stand_pose  # the data set's code: only here
+    from ego_pose_ros.humanoid.model import cmu_dir
+    from ego_pose_ros.motion.retarget import load_motion
+
+    layout = JointLayout.from_model(model)
+    motions = []
+    for path in sorted(cmu_dir().glob("*.bvh")):
+        m = load_motion(path, model).motion
+        motions.append((path.stem, m.qpos, m.qvel))
+    walk_mean = np.concatenate([layout.joint_angles(q) for _, q, _ in motions])
+    poses = {"t_pose": stand_pose(layout, np.zeros((1, layout.num_joints))),
+             "walk_mean": stand_pose(layout, walk_mean)}
+    stands = {k: stand_seconds(layout, a) for k, a in poses.items()}
+    falls = walk_falls(layout, motions)
+    return {"stands_s": min(stands.values()), "stands_s_per_pose": stands,
+            "gt_walk_falls": falls.falls, "gt_walk_seconds": round(falls.seconds, 2),
+            "gt_walk_falls_per_6s": round(falls.per_6s, 3),
+            "gt_walk_falls_per_clip": falls.per_motion}

@@ -298,8 +298,10 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     else:
         from ego_pose_ros.cluster import actor_map
 
+        # an actor holds the CPUs its fine-tunings' rollout workers use
+        cpus = max(1, config.finetune.workers) if config.finetune_enabled else 1
         done = actor_map(Harness, harness_args[:6] + (_quiet,) + harness_args[7:], _take_job,
-                         jobs, ray_workers, ray)
+                         jobs, ray_workers, ray, cpus=cpus)
     entries = []
     for (path, *_), entry in zip(jobs, done):
         entry["cross_subject_split"] = manifest[path.name].get("cross_subject_split")
