@@ -1,11 +1,13 @@
 """Ray as an optional backend, for a user who outgrows one machine (docs/SCALING.md):
-PPO's rollout workers as Ray actors (``ego_pose train-policy --ray``), and the independent
-per-take jobs of ``ego_pose evaluate --ray`` and ``ego_pose generate --ray`` on a pool of
-actors, each holding what its jobs share (the models, the motion clips).
+groups of actors called together (PPO's rollout workers, ``ego_pose train-policy --ray``:
+dynamics/rollout.py), and pools of actors for the independent per-take jobs of ``ego_pose
+evaluate --ray`` and ``ego_pose generate --ray``, each actor holding what its jobs share
+(the models, the motion clips).
 
 Every backend runs the same code with the same seeds: a Ray actor runs the rollout worker of
 the process pool (dynamics/rollout.py, RolloutWorker), an evaluate or generate actor the
-function a local run calls, so the results are the same (tests/test_cluster.py).
+function a local run calls, so the results are the same (test/test_cluster.py). This module
+knows nothing of the package above it: the callers hand it their classes and functions.
 
 ``--ray`` alone starts a Ray instance on this machine (on loopback, without the dashboard);
 ``--ray auto`` joins the cluster this machine is part of (``ray start`` was run on it),
@@ -69,47 +71,37 @@ def cluster_cpus() -> int:
     return int(_ray().cluster_resources().get("CPU", 0))
 
 
-def _writable(out: dict) -> dict:
-    """A worker's arrays as the process pool gives them: Ray hands numpy arrays out of its
-    object store read-only."""
-    return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in out.items()}
+def _writable(out):
+    """A result as a local call gives it: Ray hands numpy arrays out of its object store
+    read-only (a dict's arrays are copied)."""
+    if isinstance(out, dict):
+        return {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in out.items()}
+    return out
 
 
-def _rollout_actor_class():
-    from ego_pose_ros.dynamics.rollout import RolloutWorker
-
-    class RolloutActor(RolloutWorker):
-        def collect_shared(self, params: tuple, n: int) -> dict:
-            """:meth:`RolloutWorker.collect` with the iteration's policy from the store."""
-            return self.collect(*params, n)
-
-    return RolloutActor
+def _check_cpus(actors: int, cpus: int) -> None:
+    have = cluster_cpus()
+    if actors * cpus > have:  # the actors beyond would wait for CPUs forever
+        raise RayError(f"{actors} Ray actors of {cpus} CPUs need {actors * cpus} CPUs, the "
+                       f"cluster has {have}")
 
 
-class RayWorkerPool:
-    """PPO's rollout workers as Ray actors, one CPU each: the interface of
-    dynamics/rollout.py's WorkerPool (``collect``, ``close``), the same workers and seeds."""
+class ActorGroup:
+    """Actors of one class, each built with its own arguments and ``cpus`` CPUs, called all
+    together (:meth:`call`): dynamics/rollout.py runs PPO's rollout workers as one."""
 
-    def __init__(self, make_env, workers: int, seed: int, envs_per_worker: int = 1,
+    def __init__(self, cls, args_per_actor: list[tuple], cpus: int = 1,
                  address: str = LOCAL):
-        from ego_pose_ros.dynamics.rollout import worker_seed
-
-        if workers < 1:
-            raise ValueError(f"a Ray rollout needs workers >= 1, found {workers}")
         connect(address)
         ray = _ray()
-        if workers > cluster_cpus():  # the extra actors would wait for a CPU forever
-            raise RayError(f"{workers} rollout workers need {workers} CPUs, the cluster has "
-                           f"{cluster_cpus()}")
-        actor = ray.remote(num_cpus=1)(_rollout_actor_class())
-        self.actors = [actor.remote(make_env, worker_seed(seed, w), envs_per_worker)
-                       for w in range(workers)]
+        _check_cpus(len(args_per_actor), cpus)
+        remote = ray.remote(num_cpus=cpus)(cls)
+        self.actors = [remote.remote(*args) for args in args_per_actor]
 
-    def collect(self, weights, mean, var, clip, log_std, total: int) -> list[dict]:
+    def call(self, method: str, *args) -> list:
+        """``method(*args)`` on every actor at once; their results in the actors' order."""
         ray = _ray()
-        n = int(np.ceil(total / len(self.actors)))
-        shared = ray.put((weights, mean, var, clip, log_std))  # sent once to the store
-        futures = [a.collect_shared.remote(shared, n) for a in self.actors]
+        futures = [getattr(a, method).remote(*args) for a in self.actors]
         return [_writable(out) for out in ray.get(futures)]
 
     def close(self) -> None:
@@ -132,10 +124,8 @@ def actor_map(make_state: Callable, args: tuple, job: Callable, items: Iterable,
     items = list(items)
     if not items:
         return iter(())
-    have = cluster_cpus()
-    if cpus > have:  # the actors would wait for CPUs forever
-        raise RayError(f"each Ray actor needs {cpus} CPUs, the cluster has {have}")
-    n = max(1, min(workers or have // cpus, len(items)))
+    n = max(1, min(workers or cluster_cpus() // cpus or 1, len(items)))
+    _check_cpus(n, cpus)
 
     @ray.remote(num_cpus=cpus)
     class _Actor:

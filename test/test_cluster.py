@@ -124,9 +124,9 @@ def test_without_ray_installed_the_flag_says_what_is_missing(tmp_path):
 def test_more_workers_than_the_cluster_s_cpus_is_refused_not_a_hang(local_ray, sample_refs,
                                                                    tmp_path):
     cfg = PPOConfig(workers=3, samples_per_iter=64, iterations=1, hidden=(8,))
-    with pytest.raises(cluster.RayError, match="3 rollout workers need 3 CPUs, the cluster "
-                                               "has 2"):
+    with pytest.raises(cluster.RayError, match="3 Ray actors of 1 CPUs need 3 CPUs, the "
+                                               "cluster has 2"):
         train_policy(sample_refs[:1], tmp_path / "x.pt", cfg, log=lambda *_: None,
                      ray=cluster.LOCAL)
-    with pytest.raises(cluster.RayError, match="needs 4 CPUs"):
+    with pytest.raises(cluster.RayError, match="of 4 CPUs need 4 CPUs"):
         list(cluster.actor_map(str, (), lambda s, i: i, [1, 2], address=cluster.LOCAL, cpus=4))

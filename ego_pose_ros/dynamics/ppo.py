@@ -39,7 +39,7 @@ from ego_pose_ros.dynamics.env import EnvConfig
 from ego_pose_ros.dynamics.failsafe import FailSafe
 from ego_pose_ros.dynamics.reference import TARGETS, TakeReference
 from ego_pose_ros.dynamics.reward import TERMS
-from ego_pose_ros.dynamics.rollout import END_REASONS, WorkerPool, imitation_env
+from ego_pose_ros.dynamics.rollout import END_REASONS, RayWorkerPool, WorkerPool, imitation_env
 
 
 @dataclass(frozen=True)
@@ -383,8 +383,6 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     if ray is None:
         pool = WorkerPool(make_env, cfg.workers, seed, cfg.envs_per_worker)
     else:  # the same workers as Ray actors (ego_pose_ros/cluster.py)
-        from ego_pose_ros.cluster import RayWorkerPool
-
         pool = RayWorkerPool(make_env, cfg.workers, seed, cfg.envs_per_worker, ray)
     names = probe.reward_term_names
     t_start = time.perf_counter()

@@ -211,3 +211,26 @@ class WorkerPool:
             p.join(timeout=5)
             if p.is_alive() and isinstance(p, mp.process.BaseProcess):
                 p.kill()
+
+
+class RayWorkerPool:
+    """:class:`WorkerPool`'s interface (``collect``, ``close``) over Ray actors, one CPU each,
+    on this machine (``address`` "local") or a cluster: the same :class:`RolloutWorker` with
+    the same seeds, so the same samples (ego_pose_ros/cluster.py)."""
+
+    def __init__(self, make_env, workers: int, seed: int, envs_per_worker: int = 1,
+                 address: str = "local"):
+        from ego_pose_ros.cluster import ActorGroup  # Ray only for a run given --ray
+
+        if workers < 1:
+            raise ValueError(f"a Ray rollout needs workers >= 1, found {workers}")
+        self.group = ActorGroup(RolloutWorker, [(make_env, worker_seed(seed, w),
+                                                 envs_per_worker) for w in range(workers)],
+                                cpus=1, address=address)
+
+    def collect(self, weights, mean, var, clip, log_std, total: int) -> list[dict]:
+        n = int(np.ceil(total / len(self.group.actors)))
+        return self.group.call("collect", weights, mean, var, clip, log_std, n)
+
+    def close(self) -> None:
+        self.group.close()
