@@ -13,7 +13,7 @@ from geometry_msgs.msg import PoseStamped  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 
 from ego_pose_ros.ros import convert, qos  # noqa: E402
-from ego_pose_ros.ros.recording import read_recording  # noqa: E402
+from ego_pose_ros.recording import read_recording  # noqa: E402
 from graph import Listener, spin_until, start, stop, wait_exit  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0002"

@@ -13,7 +13,7 @@ import pytest
 
 import faults
 from ego_pose_ros.evaluation import run as R
-from ego_pose_ros.ros.recording import RecordingError
+from ego_pose_ros.recording import RecordingError
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
 
@@ -95,7 +95,7 @@ def test_a_node_killed_mid_run(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, stderr  # frames before the kill are a useful estimate
     assert "nodes that did not exit cleanly" in stdout and "kinematic_node" in stdout
-    from ego_pose_ros.ros.recording import list_topics
+    from ego_pose_ros.recording import list_topics
     recorded = list_topics(out / "estimate.mcap")
     assert "/ego/pose/joint_states" in recorded
     assert "/ego/flow" in recorded  # --record-features; camera_vio_node outlived the kill

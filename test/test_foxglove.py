@@ -72,7 +72,7 @@ def test_a_foxglove_client_receives_the_live_skeleton(tmp_path):
     markers = store.deserialize_cdr(skeletons[-1][1], "visualization_msgs/msg/MarkerArray")
     joints, bones = markers.markers
     assert len(joints.points) == 19 and len(bones.points) == 2 * 18  # 19 bodies, 18 bones
-    from ego_pose_ros.ros.recording import read_recording
+    from ego_pose_ros.recording import read_recording
 
     images = set(read_recording(SAMPLE, images=False).image_stamps_ns.tolist())
     assert {stamp for stamp, _ in skeletons} <= images  # each at its image's stamp

@@ -15,7 +15,7 @@ from ego_pose_ros.dataset import generate as G
 from ego_pose_ros.dataset.inspect import inspect_recording
 from ego_pose_ros.dataset.reader import iter_images, iter_takes, read_take, take_paths
 from ego_pose_ros.humanoid.model import cmu_dir
-from ego_pose_ros.ros import recording as rec
+from ego_pose_ros import recording as rec
 
 EGO_POSE = Path(sys.executable).parent / "ego_pose"
 

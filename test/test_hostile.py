@@ -14,7 +14,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CompressedImage, Image, JointState
 
 from ego_pose_ros.ros import convert, qos
-from ego_pose_ros.ros import recording as rec
+from ego_pose_ros import recording as rec
 from ego_pose_ros.scene.catalog import MAX_OBJECTS, CatalogError, take_info_objects
 from graph import Listener, start, stop
 

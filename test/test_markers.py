@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ego_pose_ros.ros.recording import read_recording
+from ego_pose_ros.recording import read_recording
 from ego_pose_ros.scene import markers
 from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator, ObjectTracker
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ego_pose_ros.ros.recording import read_recording
+from ego_pose_ros.recording import read_recording
 from graph import start, wait_exit
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "samples" / "take_0001"
@@ -56,7 +56,7 @@ def test_messages_are_recorded_as_the_middleware_sent_them(tmp_path):
     from visualization_msgs.msg import Marker, MarkerArray
 
     from ego_pose_ros.ros import qos
-    from ego_pose_ros.ros import recording as rec
+    from ego_pose_ros import recording as rec
     from graph import Listener
 
     domain, out = 54, tmp_path / "rec"

@@ -11,11 +11,11 @@ from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from ego_pose_ros.ros import recording as rec
-from ego_pose_ros.ros.recording import (CAMERA_INFO, GT_HEAD, GT_JOINTS, GT_ROOT, IMAGE,
-                                        IMAGE_COMPRESSED, TAKE_INFO, VIO, RecordingError,
-                                        RecordingWriter, gt_object_topic, iter_messages,
-                                        list_topics, read_recording)
+from ego_pose_ros import recording as rec
+from ego_pose_ros.recording import (CAMERA_INFO, GT_HEAD, GT_JOINTS, GT_ROOT, IMAGE,
+                                    IMAGE_COMPRESSED, TAKE_INFO, VIO, RecordingError,
+                                    RecordingWriter, gt_object_topic, iter_messages,
+                                    list_topics, read_recording)
 
 T, H, W = 5, 24, 32
 JOINTS = ["lhip_x", "lhip_y", "lknee", "rhip_x", "rhip_y", "rknee"]

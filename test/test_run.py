@@ -39,7 +39,7 @@ def test_every_node_exits_0_and_none_is_left(result):
 def test_an_estimate_for_almost_every_image_at_its_stamp(result):
     from ego_pose_ros.humanoid.layout import JointLayout
     from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.ros.recording import read_recording
+    from ego_pose_ros.recording import read_recording
 
     out, summary = result
     assert summary["frames_out"] >= 0.98 * summary["frames_in"], summary
@@ -52,7 +52,7 @@ def test_an_estimate_for_almost_every_image_at_its_stamp(result):
 
 
 def test_the_estimate_records_the_estimates_and_not_the_features(result):
-    from ego_pose_ros.ros.recording import list_topics
+    from ego_pose_ros.recording import list_topics
 
     out, _ = result
     recorded = set(list_topics(out / "estimate.mcap"))
@@ -117,7 +117,7 @@ def test_two_graphs_in_two_namespaces_share_a_domain_without_cross_talk(tmp_path
     """Two wearers on one ROS domain: each graph pushed into its own namespace (every topic
     name is relative), each on its own sample; neither estimate holds the other's frames or
     objects, and each recording is named as if alone."""
-    from ego_pose_ros.ros import recording as rec
+    from ego_pose_ros import recording as rec
 
     exe = Path(sys.executable).parent / "ego_pose"
     domain = R.next_domain()
@@ -149,7 +149,7 @@ def test_a_live_stream_with_the_object_catalog(tmp_path):
     """A recording stripped to what a live headset sends (camera, VIO: no /take/info, no
     ground truth), replayed with the object catalog: the estimates come for almost every
     frame and the chair is found and simulated."""
-    from ego_pose_ros.ros import recording as rec
+    from ego_pose_ros import recording as rec
     from faults import as_live
 
     live = as_live(SAMPLE.parent / "take_0000", tmp_path / "live")
@@ -171,7 +171,7 @@ def test_live_mode_estimates_a_headset_stream_until_ctrl_c(tmp_path):
     ground truth) into its domain; Ctrl-C stops it with the recording closed."""
     import signal
 
-    from ego_pose_ros.ros import recording as rec
+    from ego_pose_ros import recording as rec
     from faults import as_live
     from graph import start, wait_exit
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ego_pose_ros.ros import recording as rec
+from ego_pose_ros import recording as rec
 from ego_pose_ros.scene.objects import ARUCO_DICTIONARY
 
 

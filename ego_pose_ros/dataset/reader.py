@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ego_pose_ros.humanoid.layout import JointLayout
-from ego_pose_ros.ros import recording as rec
+from ego_pose_ros import recording as rec
 
 SPLIT_KEYS = {"split", "cross_subject_split"}
 

@@ -20,7 +20,7 @@ from ego_pose_ros.dataset.vio import VioNoise, simulate_vio
 from ego_pose_ros.humanoid.camera import CameraIntrinsics
 from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
-from ego_pose_ros.ros import recording as rec
+from ego_pose_ros import recording as rec
 from ego_pose_ros.scene.assemble import build_scene
 
 

@@ -199,7 +199,7 @@ def build_target(bag: str | Path, kinematic: str | Path | None = None) -> Record
     from ego_pose_ros.kinematic.evaluate import MeanPoseReference
     from ego_pose_ros.kinematic.flow import flow_sequence
     from ego_pose_ros.kinematic.infer import KinematicEstimator, take_targets
-    from ego_pose_ros.ros import recording as rec
+    from ego_pose_ros import recording as rec
 
     model = load_model()
     layout = JointLayout.from_model(model)

@@ -30,7 +30,7 @@ import numpy as np
 from ego_pose_ros import graph as G
 from ego_pose_ros.atomic import write_text_atomic
 from ego_pose_ros.graph import ESTIMATE_TOPICS, FEATURE_TOPICS, IN_FLIGHT  # noqa: F401
-from ego_pose_ros.ros import recording as rec
+from ego_pose_ros import recording as rec
 
 NODES = G.ESTIMATOR
 SAMPLE = Path("bags") / "samples" / "take_0000"

@@ -61,8 +61,8 @@ from rosgraph_msgs.msg import Clock
 from contextlib import ExitStack
 
 from ego_pose_ros.ros import convert, qos
-from ego_pose_ros.ros.recording import (cdr_header_stamp, check_complete, has_header, open_reader,
-                                        with_header_stamp)
+from ego_pose_ros.recording import (cdr_header_stamp, check_complete, has_header, open_reader,
+                                    with_header_stamp)
 from ego_pose_ros.ros.node import PipelineNode, message_class, relative
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import PipelineExecutor

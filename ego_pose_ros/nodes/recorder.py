@@ -33,7 +33,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from ego_pose_ros.ros.node import PipelineNode, message_class, without_namespace
 from ego_pose_ros.ros.params import declare
-from ego_pose_ros.ros.recording import RecordingWriter, cdr_header_stamp, has_header
+from ego_pose_ros.recording import RecordingWriter, cdr_header_stamp, has_header
 from ego_pose_ros.ros.spin import spin_node
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from ego_pose_ros.ros import qos
 from ego_pose_ros.ros.node import message_class, relative
-from ego_pose_ros.ros.recording import cdr_header_stamp, has_header
+from ego_pose_ros.recording import cdr_header_stamp, has_header
 
 LIVE_TOPICS = {
     "/ego/pose/skeleton": "visualization_msgs/msg/MarkerArray",

@@ -15,7 +15,7 @@ from sensor_msgs.msg import CompressedImage, Image, JointState
 
 from ego_pose_ros.ros import qos
 from ego_pose_ros.ros.node import PipelineNode, without_namespace
-from ego_pose_ros.ros.recording import cdr_header_stamp
+from ego_pose_ros.recording import cdr_header_stamp
 from ego_pose_ros.ros.spin import PipelineExecutor
 
 

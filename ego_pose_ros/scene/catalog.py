@@ -101,7 +101,7 @@ def load_catalog(path: str | Path) -> list[dict]:
 
 def catalog_from_recordings(bags: list[str | Path]) -> list[dict]:
     """Every object the recordings' /take/info describe, once by name, without its pose."""
-    from ego_pose_ros.ros import recording as rec
+    from ego_pose_ros import recording as rec
 
     out: dict[str, dict] = {}
     for bag in bags:
