@@ -79,6 +79,10 @@ def test_tiny_ppo_run_raises_the_return(sample_refs, layout, tmp_path):
     summary = train_policy(sample_refs[:1], out, cfg, log=lambda *_: None)
     assert summary["iterations"] == 12
     assert (tmp_path / "tiny.curves.png").is_file() and (tmp_path / "tiny.train.json").is_file()
+    # the first iteration trains the value alone (no policy step: no KL); the others move the
+    # policy a little, and the clip keeps it close
+    kls = [h["approx_kl"] for h in summary["history"]]
+    assert kls[0] == 0.0 and all(0.0 < k < 0.5 for k in kls[1:]), kls
     trained = pol.load(out, layout.joint_names)
     # EgoPose's action is centred on the mean true pose of its training takes (a_ref)
     mean = layout.joint_angles(refs[0].gt_qpos).mean(axis=0)

@@ -270,9 +270,11 @@ def _value_update(value_net, opt_v, obs, ret, minibatches, max_grad_norm: float)
 
 
 def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv_var,
-                   cfg: PPOConfig) -> tuple[float, float]:
-    """One iteration's clipped-surrogate steps; the sums of their losses and clip fractions."""
-    loss_sum, clip_frac = 0.0, 0.0
+                   cfg: PPOConfig) -> tuple[float, float, float]:
+    """One iteration's clipped-surrogate steps; the sums of their losses, clip fractions and
+    approximate KL divergences from the policy that collected the samples (the estimator
+    E[(r - 1) - log r] of the ratio r, always >= 0; read, not optimised)."""
+    loss_sum, clip_frac, kl_sum = 0.0, 0.0, 0.0
     for idx in minibatches:
         logp = -0.5 * (inv_var * (act[idx] - policy_net(obs[idx])) ** 2).sum(1)
         ratio = torch.exp(logp - old_logp[idx])
@@ -283,8 +285,10 @@ def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv
         torch.nn.utils.clip_grad_norm_(policy_net.parameters(), cfg.max_grad_norm)
         opt_pi.step()
         loss_sum += float(pi_loss.detach())
-        clip_frac += float(((ratio - 1).abs() > cfg.clip).float().mean())
-    return loss_sum, clip_frac
+        with torch.no_grad():
+            clip_frac += float(((ratio - 1).abs() > cfg.clip).float().mean())
+            kl_sum += float(((ratio - 1) - (logp - old_logp[idx])).mean())
+    return loss_sum, clip_frac, kl_sum
 
 
 def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
@@ -440,11 +444,11 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                                            old_logp, minibatches, inv_var, cfg)
             if side is not None and train_pi:
                 value_future = side.submit(value_job)
-                pi_loss_sum, clip_frac = policy_job()
+                pi_loss_sum, clip_frac, kl_sum = policy_job()
                 v_loss_sum = value_future.result()
             else:
                 v_loss_sum = value_job()
-                pi_loss_sum, clip_frac = policy_job() if train_pi else (0.0, 0.0)
+                pi_loss_sum, clip_frac, kl_sum = policy_job() if train_pi else (0.0, 0.0, 0.0)
             steps = len(minibatches)
             stats.update(obs_raw.astype(float))
             if fresh is not None:  # new values: their statistics from their first samples
@@ -463,7 +467,8 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                 "ends": {r: sum(e[3] == r for e in episodes) for r in END_REASONS},
                 **{t: float(x) for t, x in zip(names, terms)},
                 "value_loss": v_loss_sum / steps, "policy_loss": pi_loss_sum / steps,
-                "clip_fraction": clip_frac / steps, "collect_s": t_collect,
+                "clip_fraction": clip_frac / steps, "approx_kl": kl_sum / steps,
+                "collect_s": t_collect,
                 "iteration_s": seconds, "samples_per_s": N / t_collect,
                 "wall_minutes": elapsed() / 60}
             row["policy_trained"] = bool(train_pi)
@@ -472,7 +477,8 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
                 f"  falls {row['falls']:3d}/{row['episodes']:3d}  failsafe "
                 f"{row['ends']['failsafe']:3d}  lost {row['ends']['lost']:3d}"
                 f"  v_loss {row['value_loss']:.4f}"
-                f"  clip {row['clip_fraction']:.3f}  {row['samples_per_s']:.0f} samples/s"
+                f"  clip {row['clip_fraction']:.3f}  kl {row['approx_kl']:.4f}"
+                f"  {row['samples_per_s']:.0f} samples/s"
                 f"  {row['wall_minutes']:.1f} min")
             if it % cfg.checkpoint_every == 0:
                 checkpoint()
