@@ -27,13 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from ego_pose_ros.atomic import write_text_atomic
+from ego_pose_ros.dataset.record import stamp_ns  # noqa: F401 (the stamps of a take's frames)
 from ego_pose_ros.dataset.takes import ACTIONS, FPS, TAKE_FRAMES, Take, TakeRejected  # noqa: F401
 from ego_pose_ros.dataset.turns import turns_dir as shipped_turns_dir
 
 CROSS_SUBJECT_TEST = ("02", "05", "06")
 TEST_EVERY = 5  # within a subject, every 5th take is a test take (80/20)
 MAX_DRAWS = 40  # rejected draws before a take is given up
-STAMP_BASE_NS = 1_735_689_600 * 10**9  # 2025-01-01T00:00:00Z: frame 0 of every take
 MANIFEST_VERSION = 2  # 2: real turns, pivoting capped steering
 
 
@@ -66,10 +66,6 @@ class GenerateConfig:
                 "size": [self.width, self.height], "compressed": self.compressed,
                 "vio_noise": self.vio_noise, "clips": clips, "turn_clips": turn_clips,
                 "version": MANIFEST_VERSION}
-
-
-def stamp_ns(frame: int) -> int:
-    return STAMP_BASE_NS + frame * 1_000_000_000 // int(FPS)
 
 
 def _write_json_atomic(path: Path, obj) -> None:

@@ -16,12 +16,21 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ego_pose_ros.dataset.takes import FPS
 from ego_pose_ros.dataset.vio import VioNoise, simulate_vio
 from ego_pose_ros.humanoid.camera import CameraIntrinsics
 from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros import recording as rec
 from ego_pose_ros.scene.assemble import build_scene
+
+
+STAMP_BASE_NS = 1_735_689_600 * 10**9  # 2025-01-01T00:00:00Z: frame 0 of every take
+
+
+def stamp_ns(frame: int) -> int:
+    """The header stamp of a take's frame (30 fps from STAMP_BASE_NS)."""
+    return STAMP_BASE_NS + frame * 1_000_000_000 // int(FPS)
 
 
 def head_camera_track(model, layout: JointLayout, qpos: np.ndarray):
@@ -58,7 +67,6 @@ def record_take(path: Path, take, entry: dict, options: dict, model: mujoco.MjMo
                 layout: JointLayout) -> dict:
     """Write ``take`` (built on the humanoid ``model``) to the recording ``path``; returns
     timing numbers."""
-    from ego_pose_ros.dataset.generate import stamp_ns
 
     scene, objects = build_scene(take.objects)
     intrinsics = CameraIntrinsics(options["width"], options["height"],

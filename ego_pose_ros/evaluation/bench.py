@@ -13,16 +13,14 @@
   update of both networks, as every iteration of a training run but its first few has it),
   and kinematic training frames per second.
 
-The same measurements run as a plain script: ``python -m ego_pose_ros.evaluation.bench``.
+The same without the installed script: ``python -m ego_pose_ros.cli bench``.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import shutil
-import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -345,9 +343,3 @@ def format_report(r: dict) -> str:
         ok = got is not None and (got >= value if op == ">=" else got <= value)
         lines.append(f"  {key:20s} {op} {value:<8g} {got!s:>10}  {'met' if ok else 'NOT met'}")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    from ego_pose_ros.cli import main
-
-    sys.exit(main(["bench", *sys.argv[1:]]))
