@@ -13,6 +13,7 @@ import sys
 
 from ego_pose_ros import verbs as v
 from ego_pose_ros.cluster import LOCAL
+from ego_pose_ros.dynamics.action import VARIANTS
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -114,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="data set folder (with manifest.json)")
     p.add_argument("--kinematic", help="regressor checkpoint (default: the shipped one)")
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
-    p.add_argument("--variant", choices=("ours", "egopose", "ours_rfc"),
+    p.add_argument("--variant", choices=VARIANTS,
                    help="overrides the config's variant (default ours)")
     p.add_argument("--config", help="YAML of PPOConfig fields (see config/train_policy.yaml)")
     p.add_argument("--resume", action="store_true", help="continue from --out")

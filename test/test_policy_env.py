@@ -246,3 +246,19 @@ def test_vio_in_the_state(refs, layout):
     mine = runner.observation(ref.kin_qpos[21], ref.kin_joint_vel[21], ref.phi[21],
                               camera=(ref.vio_position[21], ref.vio_quat[21]))
     np.testing.assert_allclose(mine[part], obs[part], atol=1e-5)
+
+
+def test_each_variant_is_one_entry_that_says_what_its_action_and_state_are():
+    from ego_pose_ros.dynamics import action as act
+    from ego_pose_ros.dynamics.observation import ObservationLayout
+
+    assert act.VARIANTS == ("ours", "egopose", "ours_rfc")
+    assert act.RESIDUAL_VARIANTS == ("ours", "ours_rfc")
+    rfc, ego = act.get("ours_rfc"), act.get("egopose")
+    assert rfc.action_dim(54) == 60 and rfc.reward_terms == ("r_rfc",)
+    assert ego.action_dim(54) == 54 and ego.reward_terms == () and not ego.residual
+    # the state follows: no objects or kinematic target for a non-residual variant
+    assert ObservationLayout("egopose", 54, 18, 32).object_dim == 0
+    assert ObservationLayout("ours", 54, 18, 32).object_dim > 0
+    with pytest.raises(ValueError, match="variant must be one of"):
+        act.get("dance")

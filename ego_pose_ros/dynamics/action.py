@@ -1,5 +1,6 @@
 """What each policy variant's action means: its size, the PD targets it gives, and (ours_rfc)
-the residual force and torque on the root. The one place that defines the variants' actions.
+the residual force and torque on the root. The one place that defines the variants
+(:class:`Variant`, ``_VARIANTS``).
 
 - ours: a residual on every hinge of the kinematic pose, q_d = q_bar + a (the seed's action).
 - egopose: the PD target itself, about the mean training pose (EgoPose's a_ref).
@@ -15,27 +16,65 @@ The state of ours_rfc is that of ours (dynamics/observation.py).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ego_pose_ros.geometry import heading
-from ego_pose_ros.humanoid.layout import JointLayout
 
-VARIANTS = ("ours", "egopose", "ours_rfc")
-RESIDUAL_VARIANTS = ("ours", "ours_rfc")  # a residual on the kinematic pose; object-aware
+if TYPE_CHECKING:  # only for annotations: the command line reads VARIANTS without MuJoCo
+    from ego_pose_ros.humanoid.layout import JointLayout
+
 RFC_FORCE_N = 100.0
 RFC_TORQUE_NM = 50.0
 RFC_WEIGHT = 0.05
 WRENCH_DIM = 6
 
 
-def check_variant(variant: str) -> str:
-    if variant not in VARIANTS:
+@dataclass(frozen=True)
+class Variant:
+    """A policy variant: what its action means and what its state holds. A new variant is one
+    more entry in ``_VARIANTS``; the environment, the runner, fine-tuning, the observation
+    layout and the command line read it from there."""
+
+    name: str
+    residual: bool
+    """The action is a residual on the kinematic pose (else the PD target itself, about
+    ``action_ref``); the state then holds the kinematic target, the objects and (with
+    ``vio_head``) the VIO camera (dynamics/observation.py)."""
+    wrench: bool = False
+    """WRENCH_DIM more action values: a force and a torque on the pelvis (r_rfc rewards them
+    small)."""
+
+    @property
+    def reward_terms(self) -> tuple[str, ...]:
+        """Reward terms beyond the five imitation terms (dynamics/reward.py)."""
+        return ("r_rfc",) if self.wrench else ()
+
+    def action_dim(self, num_joints: int) -> int:
+        return num_joints + (WRENCH_DIM if self.wrench else 0)
+
+
+_VARIANTS = {v.name: v for v in (Variant("ours", residual=True),
+                                  Variant("egopose", residual=False),
+                                  Variant("ours_rfc", residual=True, wrench=True))}
+VARIANTS = tuple(_VARIANTS)
+RESIDUAL_VARIANTS = tuple(n for n, v in _VARIANTS.items() if v.residual)  # object-aware
+
+
+def get(variant: str) -> Variant:
+    if variant not in _VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, found {variant!r}")
-    return variant
+    return _VARIANTS[variant]
+
+
+def check_variant(variant: str) -> str:
+    return get(variant).name
 
 
 def action_dim(variant: str, num_joints: int) -> int:
-    return num_joints + (WRENCH_DIM if check_variant(variant) == "ours_rfc" else 0)
+    return get(variant).action_dim(num_joints)
 
 
 def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
@@ -45,7 +84,7 @@ def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
     about ``action_ref`` (egopose: its a_ref, the mean training pose; empty: about zero),
     within the joint ranges."""
     joints = np.asarray(action, float)[..., :layout.num_joints]
-    if variant in RESIDUAL_VARIANTS:
+    if get(variant).residual:
         base = kin_qpos[..., layout.joint_qpos]
     else:
         base = np.asarray(action_ref, float) if len(action_ref) else 0.0
@@ -55,7 +94,7 @@ def target_angles(variant: str, layout: JointLayout, action: np.ndarray,
 def wrench_share(variant: str, layout: JointLayout, action: np.ndarray) -> np.ndarray | None:
     """(..., 6) the root force and torque of ours_rfc's action, clipped to [-1, 1] and not yet
     scaled (heading frame); None for the other variants."""
-    if variant != "ours_rfc":
+    if not get(variant).wrench:
         return None
     return np.clip(np.asarray(action, float)[..., layout.num_joints:], -1.0, 1.0)
 

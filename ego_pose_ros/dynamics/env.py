@@ -190,8 +190,7 @@ class EgoPoseEnv(gym.Env):
                                             references[0].phi.shape[1],
                                             self.config.root_target, self.config.vio_head)
         self.variant = variant
-        if variant == "ours_rfc":
-            self.reward_term_names = rw.TERMS + ("r_rfc",)
+        self.reward_term_names = rw.TERMS + act.get(variant).reward_terms
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_layout.dim,),
                                                 np.float32)
         self.action_space = gym.spaces.Box(-np.inf, np.inf,

@@ -257,7 +257,7 @@ class FinetuneEnv(gym.Env):
         self.runner = pol.PolicyRunner(pretrained, layout)
         self.loop = TakeLoop(self.runner, target, target.tracks)
         self.obs_layout = self.runner.obs_layout
-        self.reward_term_names = FT_TERMS + (("r_rfc",) if self.variant == "ours_rfc" else ()) \
+        self.reward_term_names = FT_TERMS + act.get(self.variant).reward_terms \
             + ("head_error_m",)
         D = self.obs_layout.dim
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (D,), np.float32)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ego_pose_ros.dynamics.action import RESIDUAL_VARIANTS, VARIANTS
+from ego_pose_ros.dynamics.action import get as variant_of
 from ego_pose_ros.geometry import up_axes
 from ego_pose_ros.humanoid.layout import JointLayout
 
@@ -96,8 +96,7 @@ class ObservationLayout:
     vio_head: bool = False  # the VIO camera against the simulated head camera (v_t)
 
     def __post_init__(self):
-        if self.variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS}, found {self.variant!r}")
+        variant_of(self.variant)  # refuses an unknown variant, naming the known ones
 
     @property
     def humanoid_dim(self) -> int:
@@ -105,17 +104,17 @@ class ObservationLayout:
 
     @property
     def object_dim(self) -> int:
-        return OBJECT_SLOTS * OBJECT_FEATURES if self.variant in RESIDUAL_VARIANTS else 0
+        return OBJECT_SLOTS * OBJECT_FEATURES if variant_of(self.variant).residual else 0
 
     @property
     def kinematic_dim(self) -> int:
-        if self.variant not in RESIDUAL_VARIANTS:
+        if not variant_of(self.variant).residual:
             return 0
         return 1 + 3 + 3 * self.num_joints + 3 + 1 + (5 if self.root_target else 0)
 
     @property
     def vio_dim(self) -> int:
-        return VIO_FEATURES if self.vio_head and self.variant in RESIDUAL_VARIANTS else 0
+        return VIO_FEATURES if self.vio_head and variant_of(self.variant).residual else 0
 
     def parts(self) -> dict[str, slice]:
         """name -> slice of the flat vector (z, phi, o, q_bar, v; the last three for ours
@@ -286,7 +285,7 @@ def observations(obs_layout: ObservationLayout, layout: JointLayout, qpos, qvel,
     and the VIO camera, (N, 9) each (:func:`vio_features`; VIO None: no difference)."""
     z, yaw = humanoid_features(layout, qpos, qvel, body_pos)
     parts = [z, np.asarray(phi, float)]
-    if obs_layout.variant in RESIDUAL_VARIANTS:
+    if variant_of(obs_layout.variant).residual:
         root = qpos[..., layout.root_qpos:layout.root_qpos + 3]
         parts.append(object_features(objects or ObjectBatch.from_lists([[]] * len(qpos)),
                                      root, yaw))
