@@ -50,6 +50,7 @@ from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dataset.record import head_camera_track
 from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics import policy as pol
+from ego_pose_ros.dynamics import reward as rw
 from ego_pose_ros.dynamics.env import same_step_autoreset
 from ego_pose_ros.dynamics.loop import TakeLoop, observe_all
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_ppo
@@ -312,18 +313,19 @@ class FinetuneEnv(gym.Env):
         vel = mat.T @ ((pos - self._head_prev) * FPS)
         local = local_body_quats(self.sim.model, L, d.xquat)
         out = {
-            "r_hp": float(np.exp(-10.0 * np.sum((g.vio_position[t] - pos) ** 2))),
-            "r_hq": float(np.exp(-10.0 * float(rotation_angle(
+            "r_hp": float(np.exp(-rw.K_HEAD_POSITION * np.sum((g.vio_position[t] - pos) ** 2))),
+            "r_hq": float(np.exp(-rw.K_HEAD_ORIENTATION * float(rotation_angle(
                 g.vio_quat[t][[1, 2, 3, 0]], quat[[1, 2, 3, 0]])) ** 2)),
-            "r_hv": float(np.exp(-0.1 * np.sum((g.vio_linear_velocity[t] - vel) ** 2))),
-            "r_p_kin": float(np.exp(-5.0 * np.sum(rotation_angle(local,
-                                                                 g.kin_local_quat[t]) ** 2))),
+            "r_hv": float(np.exp(-rw.K_HEAD_VELOCITY
+                                 * np.sum((g.vio_linear_velocity[t] - vel) ** 2))),
+            "r_p_kin": float(np.exp(-rw.K_POSE * np.sum(rotation_angle(
+                local, g.kin_local_quat[t]) ** 2))),
         }
         if self._mean is None:
             out["r_a"] = 1.0
         else:
             prior = self._prior if self._prior is not None else self.prior_mean(self._prev_obs)
-            out["r_a"] = float(np.exp(-1.0 * np.sum((self._mean - prior) ** 2)))
+            out["r_a"] = float(np.exp(-rw.K_ACTION * np.sum((self._mean - prior) ** 2)))
         if share is not None:
             out["r_rfc"] = float(act.rfc_term(share))
         out["head_error_m"] = float(np.linalg.norm(pos - g.vio_position[t]))

@@ -26,6 +26,18 @@ import numpy as np
 
 TERMS = ("r_p", "r_e", "r_rv", "r_rq", "r_rp")
 
+# The scales of every term, training's and fine-tuning's (dynamics/finetune.py), defined here
+# only: exp(-K |error|^2).
+K_POSE = 5.0  # r_p, and fine-tuning's r_p' against the kinematic pose (rad^-2)
+K_END_EFFECTOR = 4.5  # r_e (m^-2)
+K_ROOT_ANGULAR_VEL = 0.1  # r_rv's angular part ((rad/s)^-2; its linear part has scale 1)
+K_ROOT_ORIENTATION = 40.0  # r_rq (rad^-2)
+K_ROOT_POSITION = 45.0  # r_rp (m^-2)
+K_HEAD_POSITION = 10.0  # fine-tuning's r_hp (m^-2)
+K_HEAD_ORIENTATION = 10.0  # fine-tuning's r_hq (rad^-2)
+K_HEAD_VELOCITY = 0.1  # fine-tuning's r_hv ((m/s)^-2)
+K_ACTION = 1.0  # fine-tuning's r_a: the policy's mean near the pretrained one's
+
 
 @dataclass(frozen=True)
 class RewardWeights:
@@ -68,11 +80,12 @@ def reward_term_arrays(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang
     root = rotation_angle(np.asarray(root_quat_wxyz)[..., _XYZW],
                           np.asarray(root_quat_hat_wxyz)[..., _XYZW])
     return {
-        "r_p": np.exp(-5.0 * (pose * pose).sum(axis=-1)),
-        "r_e": np.exp(-4.5 * _squared_norm(ee, ee_hat, 2)),
-        "r_rv": np.exp(-_squared_norm(lin, lin_hat, 1) - 0.1 * _squared_norm(ang, ang_hat, 1)),
-        "r_rq": np.exp(-40.0 * root ** 2),
-        "r_rp": np.exp(-45.0 * _squared_norm(root_pos, root_pos_hat, 1)),
+        "r_p": np.exp(-K_POSE * (pose * pose).sum(axis=-1)),
+        "r_e": np.exp(-K_END_EFFECTOR * _squared_norm(ee, ee_hat, 2)),
+        "r_rv": np.exp(-_squared_norm(lin, lin_hat, 1)
+                       - K_ROOT_ANGULAR_VEL * _squared_norm(ang, ang_hat, 1)),
+        "r_rq": np.exp(-K_ROOT_ORIENTATION * root ** 2),
+        "r_rp": np.exp(-K_ROOT_POSITION * _squared_norm(root_pos, root_pos_hat, 1)),
     }
 
 
