@@ -28,7 +28,8 @@ import numpy as np
 
 from ego_pose_ros.atomic import write_text_atomic
 from ego_pose_ros.dataset.record import stamp_ns  # noqa: F401 (the stamps of a take's frames)
-from ego_pose_ros.dataset.takes import ACTIONS, FPS, TAKE_FRAMES, Take, TakeRejected  # noqa: F401
+from ego_pose_ros.dataset.takes import (  # noqa: F401
+    ACTIONS, FPS, REPORT_ORDER, TAKE_FRAMES, Take, TakeRejected)
 from ego_pose_ros.dataset.turns import turns_dir as shipped_turns_dir
 
 CROSS_SUBJECT_TEST = ("02", "05", "06")
@@ -47,7 +48,7 @@ class GenerateConfig:
     out: str
     takes: int
     seed: int
-    actions: tuple[str, ...] = ("sit", "push", "avoid", "walk")
+    actions: tuple[str, ...] = REPORT_ORDER
     workers: int = 1
     ray: str | None = None
     """Make the takes on Ray actors, on this machine ("local") or a cluster (its address;

@@ -51,7 +51,9 @@ from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.scene.assemble import ROOM_HALF_M, build_scene, deepest_penetration
 from ego_pose_ros.scene.objects import SceneObject, make_box, make_chair, make_obstacle
 
-ACTIONS = ("walk", "sit", "push", "avoid")
+ACTIONS = ("walk", "sit", "push", "avoid")  # the one list of actions (the plan draws in this order)
+INTERACTIONS = tuple(a for a in ACTIONS if a != "walk")  # with an object to interact with
+REPORT_ORDER = INTERACTIONS + tuple(a for a in ACTIONS if a not in INTERACTIONS)  # tables
 FPS = 30.0
 TAKE_FRAMES = 180
 START_RADIUS_M = 3.0

@@ -21,6 +21,7 @@ import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import iter_images, read_take, take_paths
+from ego_pose_ros.dataset.takes import REPORT_ORDER
 from ego_pose_ros.dynamics.loop import run_take
 from ego_pose_ros.dynamics.policy import PolicyRunner
 from ego_pose_ros.dynamics.reference import TARGETS, TakeReference, reference_paths
@@ -132,7 +133,7 @@ def format_table(result: dict) -> str:
              f"{result.get('targets', 'kinematic')} targets (resets: mean per take; success: "
              f"share of the takes with an interaction)",
              f"{'action':8s} {'method':14s} " + " ".join(f"{k:>15s}" for k in TABLE_KEYS)]
-    actions = [a for a in ("sit", "push", "avoid", "walk", "overall") if a in result["policy"]]
+    actions = [a for a in (*REPORT_ORDER, "overall") if a in result["policy"]]
     for action in actions:
         for name in ("policy", "zero_residual"):
             row = result[name][action]

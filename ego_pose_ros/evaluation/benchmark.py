@@ -34,6 +34,7 @@ import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic, write_text_atomic
 from ego_pose_ros.dataset.reader import load_manifest, read_take, take_paths
+from ego_pose_ros.dataset.takes import INTERACTIONS, REPORT_ORDER
 from ego_pose_ros.dynamics import finetune as ft
 from ego_pose_ros.dynamics.evaluate import object_estimates
 from ego_pose_ros.dynamics.failsafe import OFF
@@ -58,8 +59,7 @@ EGOPOSE_CHECKPOINT = OURS_CHECKPOINT.with_name("policy_egopose.pt")
 # with the same truth
 METHODS = ("ground_truth", "ground_truth_policy", "poseReg", "poseReg_vio", "egopose", "ours",
            "ours_rfc", "ours_finetuned")
-ACTIONS = ("sit", "push", "avoid", "walk")
-INTERACTIONS = ("sit", "push", "avoid")
+ACTIONS = REPORT_ORDER
 # name -> (fine-tuning reward terms, adaptive lambda); None: not fine-tuned
 FINETUNE_VARIANTS = {
     "head_only": (ft.HEAD_TERMS, False),

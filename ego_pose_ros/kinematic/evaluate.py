@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ego_pose_ros.dataset.reader import load_manifest, read_take, take_paths
+from ego_pose_ros.dataset.takes import REPORT_ORDER
 from ego_pose_ros.dataset.walks import heading
 from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -143,7 +144,7 @@ def format_table(result: dict) -> str:
     lines = [f"split {result['split']} ({result.get('split_key', 'split')}): "
              f"{result['model']['overall']['takes']} takes",
              f"{'action':8s} {'method':14s} " + " ".join(f"{k:>9s}" for k in TABLE_KEYS)]
-    actions = [a for a in ("sit", "push", "avoid", "walk", "overall") if a in result["model"]]
+    actions = [a for a in (*REPORT_ORDER, "overall") if a in result["model"]]
     for action in actions:
         for name, label in METHOD_LABELS.items():
             row = result[name][action]
