@@ -269,6 +269,18 @@ def _value_update(value_net, opt_v, obs, ret, minibatches, max_grad_norm: float)
     return total
 
 
+def log_prob(act: torch.Tensor, mean: torch.Tensor, inv_var: torch.Tensor) -> torch.Tensor:
+    """The Gaussian policy's log-probability of actions, up to the constant that the ratio
+    of two of them cancels (the standard deviation is fixed)."""
+    return -0.5 * (inv_var * (act - mean) ** 2).sum(1)
+
+
+def _load_networks(policy_net, value_net, payload: dict) -> None:
+    """A checkpoint payload's networks into the run's (the policy's mean MLP, the value)."""
+    policy_net.mean.load_state_dict({k.split(".", 1)[1]: v for k, v in payload["policy"].items()})
+    value_net.load_state_dict(payload["value"])
+
+
 def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv_var,
                    cfg: PPOConfig) -> tuple[float, float, float]:
     """One iteration's clipped-surrogate steps; the sums of their losses, clip fractions and
@@ -276,7 +288,7 @@ def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv
     E[(r - 1) - log r] of the ratio r, always >= 0; read, not optimised)."""
     loss_sum, clip_frac, kl_sum = 0.0, 0.0, 0.0
     for idx in minibatches:
-        logp = -0.5 * (inv_var * (act[idx] - policy_net(obs[idx])) ** 2).sum(1)
+        logp = log_prob(act[idx], policy_net(obs[idx]), inv_var)
         ratio = torch.exp(logp - old_logp[idx])
         surr = torch.min(ratio * adv[idx], ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv[idx])
         pi_loss = -surr.mean()
@@ -361,9 +373,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
     fresh = None  # observation values the starting policy did not have
     if start_from is not None and not (resume and out.is_file()):
         start_from, fresh = widened(start_from, obs_layout)
-        policy_net.mean.load_state_dict({k.split(".", 1)[1]: v
-                                         for k, v in start_from["policy"].items()})
-        value_net.load_state_dict(start_from["value"])
+        _load_networks(policy_net, value_net, start_from)
         stats.mean = start_from["obs_mean"].numpy().copy()
         stats.var = start_from["obs_var"].numpy().copy()
         stats.count = float(start_from["obs_count"])
@@ -372,9 +382,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
         if payload["variant"] != cfg.variant:
             raise ValueError(f"{out}: a {payload['variant']} checkpoint cannot resume as "
                              f"{cfg.variant}")
-        policy_net.mean.load_state_dict({k.split(".", 1)[1]: v
-                                         for k, v in payload["policy"].items()})
-        value_net.load_state_dict(payload["value"])
+        _load_networks(policy_net, value_net, payload)
         opt_pi.load_state_dict(payload["opt_policy"])
         opt_v.load_state_dict(payload["opt_value"])
         stats.mean, stats.var = payload["obs_mean"].numpy(), payload["obs_var"].numpy()
@@ -432,7 +440,7 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
             ret = torch.tensor(np.concatenate(ret), dtype=torch.float32)
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
             inv_var = torch.tensor(np.exp(-2 * log_std), dtype=torch.float32)
-            old_logp = -0.5 * (inv_var * (act - old_mean) ** 2).sum(1)
+            old_logp = log_prob(act, old_mean, inv_var)
             N = len(adv)
             train_pi = it >= cfg.value_warmup_iters
             # the same minibatches for both networks, drawn as the epochs would draw them
