@@ -52,6 +52,21 @@ def test_a_run_time_change_is_refused_with_a_reason_and_the_value_stays(node, tm
     assert result.successful
 
 
+def _call(listener, client, request, what: str, tries: int = 6, each_s: float = 5.0):
+    """A service call, sent again while no answer comes: a request sent as soon as the client
+    sees the service can be lost before the server has matched the client's endpoints (the
+    suite saw one such call go unanswered for 30 s). Both calls here are idempotent."""
+    for k in range(tries):
+        future = client.call_async(request)
+        try:
+            listener.spin_until(future.done, each_s, what)
+            return future
+        except AssertionError:
+            client.remove_pending_request(future)
+            if k == tries - 1:
+                raise
+
+
 def test_a_running_node_refuses_ros2_param_set(tmp_path):
     """What `ros2 param set /physics_policy_node mode nonsense` sends: the node answers
     with the reason, keeps running and keeps its mode."""
@@ -75,13 +90,12 @@ def test_a_running_node_refuses_ros2_param_set(tmp_path):
             request = SetParameters.Request(parameters=[ParameterMsg(
                 name="mode", value=ParameterValue(type=ParameterType.PARAMETER_STRING,
                                                   string_value="nonsense"))])
-            future = set_client.call_async(request)
-            listener.spin_until(future.done, 30, "the set_parameters answer")
+            future = _call(listener, set_client, request, "the set_parameters answer")
             result, = future.result().results
             assert not result.successful
             assert "mode must be one of" in result.reason and "'nonsense'" in result.reason
-            future = get_client.call_async(GetParameters.Request(names=["mode"]))
-            listener.spin_until(future.done, 30, "the get_parameters answer")
+            future = _call(listener, get_client, GetParameters.Request(names=["mode"]),
+                           "the get_parameters answer")
             assert future.result().values[0].string_value == "zero_residual"
             assert proc.poll() is None
         finally:
