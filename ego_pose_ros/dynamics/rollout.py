@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ego_pose_ros.cluster import LOCAL, ActorGroup  # Ray itself only for a run given --ray
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics.env import EgoPoseEnv, EgoPoseVectorEnv, EnvConfig
 from ego_pose_ros.dynamics.reference import TakeReference
@@ -219,8 +220,7 @@ class RayWorkerPool:
     the same seeds, so the same samples (ego_pose_ros/cluster.py)."""
 
     def __init__(self, make_env, workers: int, seed: int, envs_per_worker: int = 1,
-                 address: str = "local"):
-        from ego_pose_ros.cluster import ActorGroup  # Ray only for a run given --ray
+                 address: str = LOCAL):
 
         if workers < 1:
             raise ValueError(f"a Ray rollout needs workers >= 1, found {workers}")
