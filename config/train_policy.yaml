@@ -1,5 +1,6 @@
 # ego_pose train-policy --config config/train_policy.yaml [--variant ours|egopose]
-# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
+# Floats need a decimal point.
 variant: ours
 seed: 0
 workers: 2
@@ -18,12 +19,14 @@ log_std: -2.3
 hidden: [300, 200]
 obs_clip: 5.0
 value_warmup_iters: 3
-horizon: 90
-kinematic_init_fraction: 0.5
-root_target: true
-max_root_error_m: 0.5
-failsafe_tilt_deg: 20.0
-failsafe_head_m: 0.5
+env:
+  horizon: 90
+  kinematic_init_fraction: 0.5
+  root_target: true
+  max_root_error_m: 0.5
+  failsafe:
+    max_tilt_deg: 20.0
+    max_head_m: 0.5
 checkpoint_every: 10
 threads: 1
 parallel_update: true

@@ -1,6 +1,7 @@
 # ego_pose train-policy --config config/train_policy_cross_subject.yaml --kinematic <the cross-subject regressor>
 # The cross-subject policy: train_policy.yaml on the cross_subject_split train set, 40 minutes.
-# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
+# Floats need a decimal point.
 variant: ours
 seed: 0
 workers: 2
@@ -19,12 +20,14 @@ log_std: -2.3
 hidden: [300, 200]
 obs_clip: 5.0
 value_warmup_iters: 3
-horizon: 90
-kinematic_init_fraction: 0.5
-root_target: true
-max_root_error_m: 0.5
-failsafe_tilt_deg: 20.0
-failsafe_head_m: 0.5
+env:
+  horizon: 90
+  kinematic_init_fraction: 0.5
+  root_target: true
+  max_root_error_m: 0.5
+  failsafe:
+    max_tilt_deg: 20.0
+    max_head_m: 0.5
 checkpoint_every: 10
 threads: 1
 parallel_update: true

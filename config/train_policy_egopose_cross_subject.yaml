@@ -2,7 +2,8 @@
 # The cross-subject EgoPose baseline: train_policy_egopose.yaml on the cross_subject_split train
 # set, 40 minutes (beside the cross-subject policy on a 2-core machine); its phi_t comes from
 # the cross-subject regressor too.
-# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
+# Floats need a decimal point.
 variant: egopose
 seed: 0
 workers: 1
@@ -21,12 +22,14 @@ log_std: -2.3
 hidden: [300, 200]
 obs_clip: 5.0
 value_warmup_iters: 3
-horizon: 90
-kinematic_init_fraction: 0.5
-root_target: true
-max_root_error_m: 0.5
-failsafe_tilt_deg: 20.0
-failsafe_head_m: 0.5
+env:
+  horizon: 90
+  kinematic_init_fraction: 0.5
+  root_target: true
+  max_root_error_m: 0.5
+  failsafe:
+    max_tilt_deg: 20.0
+    max_head_m: 0.5
 checkpoint_every: 10
 threads: 1
 parallel_update: true

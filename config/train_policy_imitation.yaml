@@ -2,7 +2,8 @@
 # ours_rfc (dynamics/action.py) tracking the ground truth instead of the regressor's poses:
 # can this controller perform the motions at all, and a start for the kinematic run
 # (--init-from). A run continues with --resume.
-# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
+# Floats need a decimal point.
 variant: ours_rfc
 targets: truth
 seed: 0
@@ -23,12 +24,14 @@ wrench_log_std: -0.7
 hidden: [300, 200]
 obs_clip: 5.0
 value_warmup_iters: 3
-horizon: 90
-kinematic_init_fraction: 0.0
-root_target: true
-max_root_error_m: 0.5
-failsafe_tilt_deg: 20.0
-failsafe_head_m: 0.5
+env:
+  horizon: 90
+  kinematic_init_fraction: 0.0
+  root_target: true
+  max_root_error_m: 0.5
+  failsafe:
+    max_tilt_deg: 20.0
+    max_head_m: 0.5
 checkpoint_every: 5
 threads: 1
 parallel_update: true

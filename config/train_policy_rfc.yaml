@@ -4,7 +4,8 @@
 # the imitation run's networks (config/train_policy_imitation.yaml). A run continues with
 # --resume: the shipped checkpoint is two segments, 35 minutes (max_minutes 35.0), then
 # --resume to 110 minutes in all.
-# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
+# Floats need a decimal point.
 variant: ours_rfc
 seed: 0
 workers: 2
@@ -24,12 +25,14 @@ wrench_log_std: -0.7
 hidden: [300, 200]
 obs_clip: 5.0
 value_warmup_iters: 3
-horizon: 90
-kinematic_init_fraction: 0.5
-root_target: true
-max_root_error_m: 0.5
-failsafe_tilt_deg: 20.0
-failsafe_head_m: 0.5
+env:
+  horizon: 90
+  kinematic_init_fraction: 0.5
+  root_target: true
+  max_root_error_m: 0.5
+  failsafe:
+    max_tilt_deg: 20.0
+    max_head_m: 0.5
 checkpoint_every: 10
 threads: 1
 parallel_update: true

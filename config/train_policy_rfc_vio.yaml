@@ -5,7 +5,8 @@
 # with zero weights (ppo.widened), so the run begins where that policy is. A run continues
 # with --resume (raise max_minutes first: it is the total). Segment 1: 80 minutes
 # (policy_ours_rfc_vio.md).
-# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig. Floats need a decimal point.
+# Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
+# Floats need a decimal point.
 variant: ours_rfc
 seed: 0
 workers: 2
@@ -25,13 +26,15 @@ wrench_log_std: -0.7
 hidden: [300, 200]
 obs_clip: 5.0
 value_warmup_iters: 3
-horizon: 90
-kinematic_init_fraction: 0.5
-root_target: true
-vio_head: true
-max_root_error_m: 0.5
-failsafe_tilt_deg: 20.0
-failsafe_head_m: 0.5
+env:
+  horizon: 90
+  kinematic_init_fraction: 0.5
+  root_target: true
+  vio_head: true
+  max_root_error_m: 0.5
+  failsafe:
+    max_tilt_deg: 20.0
+    max_head_m: 0.5
 checkpoint_every: 10
 threads: 1
 parallel_update: true

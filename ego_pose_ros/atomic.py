@@ -7,6 +7,8 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 
 @contextlib.contextmanager
 def replacing(path: str | Path):
@@ -36,8 +38,6 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 def save_arrays_atomic(path: str | Path, arrays: dict, compressed: bool = False) -> None:
     """``np.savez`` (or ``np.save`` for a ``.npy`` path and one array under key ``""``),
     atomically (:func:`replacing`)."""
-    import numpy as np
-
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     with replacing(path) as tmp:
         if Path(path).suffix == ".npy":

@@ -6,7 +6,7 @@ evaluate --ray`` and ``ego_pose generate --ray``, each actor holding what its jo
 
 Every backend runs the same code with the same seeds: a Ray actor runs the rollout worker of
 the process pool (dynamics/rollout.py, RolloutWorker), an evaluate or generate actor the
-function a local run calls, so the results are the same (test/test_cluster.py). This module
+function a local run calls, so the results are the same (test/graph/test_cluster.py). This module
 knows nothing of the package above it: the callers hand it their classes and functions.
 
 ``--ray`` alone starts a Ray instance on this machine (on loopback, without the dashboard);

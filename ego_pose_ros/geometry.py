@@ -20,6 +20,12 @@ def heading(quat_wxyz) -> np.ndarray:
     return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
 
 
+def camera_heading(quat_wxyz) -> np.ndarray:
+    """(...,) yaw (rad) of a camera's optical axis (its z axis) projected on the floor."""
+    z = up_axes(quat_wxyz)
+    return np.arctan2(z[..., 1], z[..., 0])
+
+
 def up_axes(quat_wxyz) -> np.ndarray:
     """(..., 3) the rotated z axis in the world (the third column of the rotation matrix)."""
     q = np.asarray(quat_wxyz, float)

@@ -16,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ego_pose_ros import recording as rec
+
 ESTIMATOR = ("camera_vio_node", "kinematic_node", "object_pose_node", "physics_policy_node")
 ESTIMATE_TOPICS = ("/ego/head/*", "/ego/kinematic/joint_states", "/ego/kinematic/root",
                    "/ego/objects/*", "/ego/pose/*", "/ego/sim/*", "/diagnostics")
@@ -81,8 +83,6 @@ def player(bag: str | Path, bag_topics: dict[str, str], rate: float = 1.0,
     """bag_player on the sensor topics of ``bag`` (``bag_topics``: its topics and types),
     waiting until the camera and VIO and every link of the estimator downstream have their
     subscribers (and the recorder's, with ``record``); rate 0 paces it on the estimates."""
-    from ego_pose_ros import recording as rec
-
     images = [t for t in (rec.IMAGE, rec.IMAGE_COMPRESSED) if t in bag_topics]
     inputs = [t for t in (*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO) if t in bag_topics]
     params: dict = {}
@@ -107,8 +107,6 @@ def graph(bag: str | Path | None = None, policy: str | Path | None = None, rate:
     """The whole graph: the recorder (with ``record``), the estimator, and the player (with
     ``bag``; none: live, the estimator on the sensor-data QoS of a camera driver and a VIO
     node). ``objects``: the object catalog, where no /take/info describes the objects."""
-    from ego_pose_ros import recording as rec
-
     out = [recorder(record, record_features)] if record else []
     out += estimator(policy, replay=bag is not None, objects=objects)
     if bag is not None:

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ego_pose_ros.cluster import RayError  # no Ray until a verb is given --ray
+import tempfile
 
 
 def _user_errors() -> tuple[type, ...]:
@@ -22,7 +23,7 @@ def _user_errors() -> tuple[type, ...]:
     package's kinds of it: RecordingError, CheckpointError, GenerateError, BvhError, ...), a
     file that cannot be read or written, a graph (RunError) or a cluster (RayError) that
     cannot run. Imported when an exception comes, so that ``ego_pose --help`` stays instant."""
-    from ego_pose_ros.evaluation.run import RunError
+    from ego_pose_ros.launcher import RunError
 
     return ValueError, OSError, RunError, RayError
 
@@ -30,7 +31,6 @@ def _user_errors() -> tuple[type, ...]:
 def verb(handler):
     """A verb's handler, with the command line's one error rule (:func:`_user_errors`); any
     other exception is a bug and keeps its traceback."""
-
     @functools.wraps(handler)
     def run(args: argparse.Namespace) -> int:
         try:
@@ -180,7 +180,8 @@ def _train_kinematic(args: argparse.Namespace) -> int:
 
 @verb
 def _train_policy(args: argparse.Namespace) -> int:
-    from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
+    from ego_pose_ros.dynamics.ppo import PPOConfig
+    from ego_pose_ros.dynamics.train import train_policy
     from ego_pose_ros.dynamics.reference import reference_paths
 
     config = PPOConfig.from_yaml(args.config) if args.config else PPOConfig()
@@ -201,7 +202,7 @@ def _train_policy(args: argparse.Namespace) -> int:
 
 @verb
 def _evaluate_policy(args: argparse.Namespace) -> int:
-    from ego_pose_ros.dynamics.evaluate import evaluate_policy, format_table, summary_json
+    from ego_pose_ros.evaluation.evaluate_policy import evaluate_policy, format_table, summary_json
 
     result = evaluate_policy(args.data, args.policy, args.split, args.kinematic,
                              progress=not args.json, takes=args.takes,
@@ -212,7 +213,7 @@ def _evaluate_policy(args: argparse.Namespace) -> int:
 
 @verb
 def _sweep_failsafe(args: argparse.Namespace) -> int:
-    from ego_pose_ros.dynamics.evaluate import format_sweep, sweep_failsafe
+    from ego_pose_ros.evaluation.evaluate_policy import format_sweep, sweep_failsafe
 
     result = sweep_failsafe(args.data, args.policy, args.split, args.takes or None,
                             args.kinematic, progress=not args.json,
@@ -223,7 +224,7 @@ def _sweep_failsafe(args: argparse.Namespace) -> int:
 
 @verb
 def _finetune_lambda(args: argparse.Namespace) -> int:
-    from ego_pose_ros.dynamics.finetune import format_lambda, lambda_distribution
+    from ego_pose_ros.dynamics.targets import format_lambda, lambda_distribution
 
     scales = tuple(float(k) for k in args.scales.split(","))
     result = lambda_distribution(args.data, args.split, args.kinematic, scales)
@@ -256,8 +257,6 @@ def _bench(args: argparse.Namespace) -> int:
 
 @verb
 def _bench_scaling(args: argparse.Namespace) -> int:
-    import tempfile
-
     from ego_pose_ros.evaluation.scaling import format_scaling, scaling
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -300,14 +299,17 @@ def _finetune(args: argparse.Namespace) -> int:
 @verb
 def _evaluate(args: argparse.Namespace) -> int:
     from ego_pose_ros.dynamics.finetune import FinetuneConfig
-    from ego_pose_ros.evaluation.benchmark import BenchmarkConfig, checks, evaluate_benchmark
+    from ego_pose_ros.evaluation.benchmark import BenchmarkConfig, evaluate_benchmark
+    from ego_pose_ros.evaluation.tables import checks
 
     ft_config = (FinetuneConfig.from_yaml(args.finetune_config) if args.finetune_config
                  else FinetuneConfig())
     if args.finetune_minutes is not None:
-        ft_config = dataclasses.replace(ft_config, max_minutes=args.finetune_minutes)
+        ft_config = dataclasses.replace(ft_config, ppo=dataclasses.replace(
+            ft_config.ppo, max_minutes=args.finetune_minutes))
     if args.finetune_iterations is not None:
-        ft_config = dataclasses.replace(ft_config, iterations=args.finetune_iterations)
+        ft_config = dataclasses.replace(ft_config, ppo=dataclasses.replace(
+            ft_config.ppo, iterations=args.finetune_iterations))
     actions = tuple(a.strip() for a in args.actions.split(",")) if args.actions else None
     config = BenchmarkConfig(split=args.split, split_key=args.split_key, takes=args.takes,
                              actions=actions,
@@ -327,7 +329,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 @verb
 def _evaluate_kinematic(args: argparse.Namespace) -> int:
-    from ego_pose_ros.kinematic.evaluate import evaluate_kinematic, format_table, summary_json
+    from ego_pose_ros.evaluation.evaluate_kinematic import evaluate_kinematic, format_table, summary_json
 
     result = evaluate_kinematic(args.data, args.ckpt, args.split, progress=not args.json,
                                 split_key=args.split_key)
@@ -337,7 +339,8 @@ def _evaluate_kinematic(args: argparse.Namespace) -> int:
 
 @verb
 def _run(args: argparse.Namespace) -> int:
-    from ego_pose_ros.evaluation.run import format_metrics, parse_size, run
+    from ego_pose_ros.evaluation.run import format_metrics, run
+    from ego_pose_ros.evaluation.video import parse_size
 
     if args.live:
         return _run_live(args)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing as mp
 import os
 import shutil
 import time
@@ -25,12 +26,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from ego_pose_ros.atomic import write_text_atomic
-from ego_pose_ros.dataset.record import stamp_ns  # noqa: F401 (the stamps of a take's frames)
-from ego_pose_ros.dataset.takes import (  # noqa: F401
-    ACTIONS, FPS, REPORT_ORDER, TAKE_FRAMES, Take, TakeRejected)
+from ego_pose_ros.bvh import BvhError
+from ego_pose_ros.cluster import actor_map
+from ego_pose_ros.dataset.record import record_take
+from ego_pose_ros.dataset.take import Take, TakeRejected
+from ego_pose_ros.dataset.takes import ACTIONS, REPORT_ORDER, TakeBuilder
+from ego_pose_ros.dataset.turns import load_turns
 from ego_pose_ros.dataset.turns import turns_dir as shipped_turns_dir
+from ego_pose_ros.dataset.walks import EXCLUDED_DEFECTS, WalkFeatures
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.motion.retarget import load_motion
 
 CROSS_SUBJECT_TEST = ("02", "05", "06")
 TEST_EVERY = 5  # within a subject, every 5th take is a test take (80/20)
@@ -109,12 +118,6 @@ _WORKER: dict = {}
 
 def _load_clips(bvh_dir: Path):
     """Retarget every clip; returns (walk features by subject, excluded, loaded names)."""
-    from ego_pose_ros.dataset.walks import EXCLUDED_DEFECTS, WalkFeatures
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.motion.bvh import BvhError
-    from ego_pose_ros.motion.retarget import load_motion
-
     model = load_model()
     layout = JointLayout.from_model(model)
     walks: dict[str, list] = {}
@@ -135,9 +138,6 @@ def _load_clips(bvh_dir: Path):
 
 def _load_turns(turns_dir: str | None, model, layout) -> list:
     """The real turns (turns.load_turns) of ``turns_dir``, none for None."""
-    from ego_pose_ros.dataset.turns import load_turns
-    from ego_pose_ros.motion.bvh import BvhError
-
     if turns_dir is None:
         return []
     try:
@@ -155,8 +155,6 @@ def _init_worker(bvh_dir: str, turns_dir: str | None = None) -> None:
 
 
 def _builder(subject: str):
-    from ego_pose_ros.dataset.takes import TakeBuilder
-
     builders = _WORKER["builders"]
     if subject not in builders:
         builders[subject] = TakeBuilder(_WORKER["model"], _WORKER["layout"],
@@ -180,7 +178,6 @@ def build_take(entry: dict) -> tuple[Take, int]:
 def make_take(job: tuple[dict, dict]) -> dict:
     """Build, render and record one take; returns its manifest entry."""
     entry, options = job
-    from ego_pose_ros.dataset.record import record_take
 
     t0 = time.perf_counter()
     take, rejected = build_take(entry)
@@ -212,10 +209,9 @@ def _ray_take(_state, job: tuple[dict, dict]) -> dict:
 
 # -- the command ---------------------------------------------------------------------
 
-def generate(config: GenerateConfig, progress: bool = True) -> dict:
-    """Make (or finish) the data set; returns the manifest."""
-    from tqdm import tqdm
-
+def _checked_inputs(config: GenerateConfig) -> dict:
+    """The run's parameters (what a resumed run must match), after every argument and the
+    output folder are checked; GenerateError says what was expected and found."""
     bvh_dir, out = Path(config.bvh_dir), Path(config.out)
     if not bvh_dir.is_dir():
         raise GenerateError(f"--bvh-dir {bvh_dir}: expected a folder of BVH files, found "
@@ -257,6 +253,14 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
             raise GenerateError(f"--out {out} holds a different data set (differs in "
                                 f"{', '.join(diff)}); choose another folder or the same "
                                 "arguments to resume it")
+    return params
+
+
+def generate(config: GenerateConfig, progress: bool = True) -> dict:
+    """Make (or finish) the data set; returns the manifest."""
+    params = _checked_inputs(config)
+    bvh_dir, out = Path(config.bvh_dir), Path(config.out)
+    manifest_path = out / "manifest.json"
     out.mkdir(parents=True, exist_ok=True)
 
     _init_worker(str(bvh_dir), config.turns_dir)
@@ -298,8 +302,6 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
         bar.update(1)
 
     if config.ray is not None:
-        from ego_pose_ros.cluster import actor_map
-
         for result in actor_map(_init_worker, (str(bvh_dir), config.turns_dir), _ray_take,
                                 jobs, config.workers or None, config.ray, ordered=False):
             finish(result)
@@ -307,8 +309,6 @@ def generate(config: GenerateConfig, progress: bool = True) -> dict:
         for job in jobs:
             finish(make_take(job))
     else:
-        import multiprocessing as mp
-
         ctx = mp.get_context("spawn")  # EGL contexts do not survive fork
         with ctx.Pool(config.workers, initializer=_init_worker,
                       initargs=(str(bvh_dir), config.turns_dir)) as pool:

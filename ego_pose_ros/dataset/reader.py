@@ -1,8 +1,8 @@
 """Reading a generated data set back as arrays, one take at a time.
 
 ``iter_takes(data_dir, split="train")`` yields :class:`TakeData` for the takes of a split
-without holding more than one take in memory; ``iter_images`` streams one take's camera
-frames. Ground-truth qpos is rebuilt in the humanoid's layout from /gt/root and
+without holding more than one take in memory (a take's camera frames stream with
+``recording.iter_images``). Ground-truth qpos is rebuilt in the humanoid's layout from /gt/root and
 /gt/joint_states (by joint name, so a recording's joint order does not matter).
 """
 
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros import recording as rec
+from ego_pose_ros.humanoid.layout import JointLayout
 
 SPLIT_KEYS = {"split", "cross_subject_split"}
 
@@ -123,9 +123,3 @@ def iter_takes(data_dir: str | Path, layout: JointLayout, split: str | None = "t
                split_key: str = "split", images: bool = True) -> Iterator[TakeData]:
     for path in take_paths(data_dir, split, split_key):
         yield read_take(path, layout, images=images)
-
-
-def iter_images(path: str | Path) -> Iterator[tuple[int, np.ndarray]]:
-    """(stamp_ns, rgb image) of one take, streamed."""
-    for topic, stamp, image in rec.iter_messages(path, [rec.IMAGE, rec.IMAGE_COMPRESSED]):
-        yield stamp, image

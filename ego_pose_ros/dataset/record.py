@@ -16,14 +16,13 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ego_pose_ros.dataset.takes import FPS
+from ego_pose_ros import recording as rec
+from ego_pose_ros.dataset.take import FPS
 from ego_pose_ros.dataset.vio import VioNoise, simulate_vio
 from ego_pose_ros.humanoid.camera import CameraIntrinsics
 from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
-from ego_pose_ros import recording as rec
 from ego_pose_ros.scene.assemble import build_scene
-
 
 STAMP_BASE_NS = 1_735_689_600 * 10**9  # 2025-01-01T00:00:00Z: frame 0 of every take
 

@@ -2,7 +2,7 @@
 the objects.
 
 Every take starts from a real walk of one subject (clips chained, see walks.py) at a start
-position drawn uniformly in a START_RADIUS_M circle, as in the seed, and a facing drawn
+position drawn uniformly in a paths.START_RADIUS_M circle, as in the seed, and a facing drawn
 uniformly among those that keep the whole path in the room (FACING_DRAWS tries; if none
 does, a pull away from the walls steers it). Turns are real where the data has them: the
 walk is spliced into a real turning walk (turns.py: CMU subjects 16 and 47, 40 and 90 deg
@@ -18,9 +18,10 @@ gentlest real turn (walks.integrate, ``pivot``). Per action:
   AVOID_CLEARANCE_M to the pelvis path, so the path misses them.
 - sit: the walk enters a real turn-around (47_01, either way round) and follows it for its
   first 80-110 deg; then (synthesised) the person turns the rest of the way round on the
-  spot in two or three steps (each pivoting on one planted foot while the other steps, at
-  most STEP_TURN_MAX_DEG per step, the real turn-arounds' pace) into a relaxed stance facing
-  back along the approach, with a chair behind them; sits down, stays, and stands up again.
+  spot in two or three steps (stepping.py: each pivoting on one planted foot while the other
+  steps, at most STEP_TURN_MAX_DEG per step, the real turn-arounds' pace) into a relaxed
+  stance facing back along the approach, with a chair behind them; sits down, stays, and
+  stands up again.
   (A walking turn-around cannot simply run to its end: the space behind a walker who has
   turned round is the path they came along, where the chair would stand.) Without
   turn-arounds, the walk slows down and the stepping turn makes the whole half turn.
@@ -36,28 +37,21 @@ MAX_PENETRATION_M in any frame is rejected (the caller draws again).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
-from ego_pose_ros.dataset import poses
+from ego_pose_ros.dataset import paths, poses, stepping
+from ego_pose_ros.dataset.take import FPS, Take, TakeRejected
 from ego_pose_ros.dataset.turns import SYNTH_MAX_YAW_RATE_DEG_S, TurnClip, smoothed_heading
 from ego_pose_ros.dataset.walks import BLEND_FRAMES, WalkFeatures, chain, integrate, splice
-from ego_pose_ros.geometry import yaw_quat
-from ego_pose_ros.humanoid import spec
 from ego_pose_ros.humanoid.layout import JointLayout
-from ego_pose_ros.scene.assemble import ROOM_HALF_M, build_scene, deepest_penetration
-from ego_pose_ros.scene.objects import SceneObject, make_box, make_chair, make_obstacle
+from ego_pose_ros.scene.assemble import build_scene, deepest_penetration
+from ego_pose_ros.scene.objects import make_box, make_chair, make_obstacle
 
 ACTIONS = ("walk", "sit", "push", "avoid")  # the one list of actions (the plan draws in this order)
 INTERACTIONS = tuple(a for a in ACTIONS if a != "walk")  # with an object to interact with
 REPORT_ORDER = INTERACTIONS + tuple(a for a in ACTIONS if a not in INTERACTIONS)  # tables
-FPS = 30.0
 TAKE_FRAMES = 180
-START_RADIUS_M = 3.0
-WALL_MARGIN_M = 1.5  # steer away from a wall closer than this
 FACING_DRAWS = 12  # facings tried for a path that stays in the room, before steering
 MAX_PENETRATION_M = 0.01
 AVOID_CLEARANCE_M = 0.6  # pelvis path to obstacle edge
@@ -66,114 +60,14 @@ AVOID_REAL_TURNS = (1, 2)
 WALK_REAL_TURN_P = 0.75
 SYNTH_MAX_RATE = float(np.radians(SYNTH_MAX_YAW_RATE_DEG_S))  # rad/s
 WALK_YAW_RATE = 0.3  # rad/s: the synthesised yaw schedules' bound before the cap
-STRAIGHT_P = 0.5  # a schedule's segment adds no yaw this often: the walk goes as captured
 PUSH_TIME_SCALE = 0.45
 PUSH_GAP_M = (0.52, 0.58)  # pelvis to the box's face when the hands arrive
 PUSH_LEAN_RAD = (0.40, 0.55)  # forward lean of the spine while pushing
 SIT_BACK_CLEARANCE_M = 0.19  # backrest's inner face to the seated pelvis origin
 SIT_DOWN_FRAMES, SIT_STAY_FRAMES, SIT_UP_FRAMES = 36, 36, 36
 SIT_REAL_TURN_DEG = (80.0, 110.0)  # how far the real turn-around turns before the stepping turn
-STEP_TURN_MAX_DEG = 40.0  # a stepping turn's turn per step (real turn-arounds: 33-39)
-STEP_FRAMES = 18  # one step of it (real turn-arounds: 0.61-0.65 s per step)
-STEP_LIFT_M = 0.05  # the stepping foot's lift
-STEP_TURN_BACK_M = 0.2  # the stepping turn steps back this far, towards the chair
 TURN_ENTRY_FRAMES = (10, 45)  # a walk joins a turning trial this long before its turn
 TURN_EXIT_FRAMES = (5, 35)  # ... and leaves it this long after
-
-
-class TakeRejected(ValueError):
-    """The drawn take is not valid (interpenetration, leaves the room): draw again."""
-
-
-@dataclass
-class Take:
-    action: str
-    qpos: np.ndarray  # (T, nq) humanoid
-    synthetic: np.ndarray  # (T,) bool: the pose is synthesised (IK, blends, key poses)
-    objects: list[SceneObject]
-    object_poses: dict[str, np.ndarray]  # name -> (T, 7) position and quaternion (w x y z)
-    source_clips: list[str]
-    subject: str
-    fps: float = FPS
-    info: dict = field(default_factory=dict)
-    added_yaw: np.ndarray | None = None
-    """(T,) the synthesised heading change from each frame to the next (rad; the pose is
-    captured motion, its path is not); None: none."""
-
-    @property
-    def num_frames(self) -> int:
-        return int(self.qpos.shape[0])
-
-    @property
-    def steered(self) -> np.ndarray:
-        """(T,) bool: a synthesised yaw rate turned the heading from this frame to the next."""
-        if self.added_yaw is None:
-            return np.zeros(self.num_frames, bool)
-        return self.added_yaw != 0.0
-
-    def synthetic_ranges(self) -> list[list[int]]:
-        """[first, last] frame ranges (inclusive) that are synthesised."""
-        return _ranges(self.synthetic)
-
-    def steered_ranges(self) -> list[list[int]]:
-        """[first, last] frame ranges (inclusive) whose heading a synthesised yaw changed."""
-        return _ranges(self.steered)
-
-
-def _ranges(flags: np.ndarray) -> list[list[int]]:
-    out, start = [], None
-    for t, s in enumerate(flags):
-        if s and start is None:
-            start = t
-        if not s and start is not None:
-            out.append([start, t - 1])
-            start = None
-    if start is not None:
-        out.append([start, len(flags) - 1])
-    return out
-
-
-def _yaw_schedule(rng, T: int, max_rate: float) -> np.ndarray:
-    """A smooth random yaw rate (rad/s): segments of 1-2 s blended with smoothsteps, each
-    straight (no added yaw) with probability STRAIGHT_P, else turning at a rate drawn
-    uniformly within ``max_rate``."""
-    rate = np.zeros(T)
-    t, current = 0, 0.0
-    while t < T:
-        length = int(rng.integers(30, 61))
-        target = float(rng.uniform(-max_rate, max_rate))
-        if rng.uniform() < STRAIGHT_P:
-            target = 0.0
-        ramp = poses.smoothstep(np.arange(length) / 15.0)
-        rate[t:t + length] = (current + (target - current) * ramp)[:T - t]
-        current, t = target, t + length
-    return rate
-
-
-def _steer(schedule: np.ndarray, steerable: np.ndarray | None = None):
-    """Yaw-rate controller: the schedule, plus a turn towards the centre near a wall (in the
-    frames ``steerable`` allows, default all)."""
-    def rate(t, xy, yaw):
-        t = min(t, len(schedule) - 1)
-        extra = schedule[t]
-        ahead = xy + 1.0 * np.array([np.cos(yaw), np.sin(yaw)])
-        free = steerable is None or steerable[t]
-        if free and np.abs(ahead).max() > ROOM_HALF_M - WALL_MARGIN_M:
-            to_centre = np.arctan2(-xy[1], -xy[0])
-            err = np.angle(np.exp(1j * (to_centre - yaw)))
-            extra += float(np.clip(2.0 * err, -1.2, 1.2))
-        return extra
-    return rate
-
-
-def _start(rng) -> tuple[np.ndarray, float]:
-    r = START_RADIUS_M * np.sqrt(rng.uniform())
-    a = rng.uniform(0, 2 * np.pi)
-    return np.array([r * np.cos(a), r * np.sin(a)]), float(rng.uniform(-np.pi, np.pi))
-
-
-def _in_room(xy: np.ndarray, margin: float = 0.5) -> bool:
-    return bool(np.abs(xy).max() < ROOM_HALF_M - margin)
 
 
 class TakeBuilder:
@@ -228,16 +122,16 @@ class TakeBuilder:
         of FACING_DRAWS uniformly drawn headings that keeps the path in the room; if none
         does, the wall pull steers the first (in the frames ``steerable`` allows). Turns are
         pivoting and capped."""
-        xy, yaw = _start(rng)
+        xy, yaw = paths.draw_start(rng)
         kw = dict(own_turn=own_turn, pivot=True, max_rate=SYNTH_MAX_RATE)
         shape = integrate(features, [0.0, 0.0], 0.0, time_scale, schedule, **kw).position[:, :2]
         for attempt in range(FACING_DRAWS):
             facing = yaw if attempt == 0 else float(rng.uniform(-np.pi, np.pi))
             c, s = np.cos(facing), np.sin(facing)
-            if _in_room(xy + shape @ np.array([[c, s], [-s, c]])):
+            if paths.in_room(xy + shape @ np.array([[c, s], [-s, c]])):
                 return integrate(features, xy, facing, time_scale, schedule, **kw)
-        traj = integrate(features, xy, yaw, time_scale, _steer(schedule, steerable), **kw)
-        if not _in_room(traj.position[:, :2]):
+        traj = integrate(features, xy, yaw, time_scale, paths.steer(schedule, steerable), **kw)
+        if not paths.in_room(traj.position[:, :2]):
             raise TakeRejected("the walk leaves the room")
         return traj
 
@@ -253,7 +147,7 @@ class TakeBuilder:
             features, where = self._with_turns(rng, picks, need, int(rng.integers(15, 70)))
         else:
             features = chain(self.walks, need, rng)
-        schedule = _yaw_schedule(rng, T, max_rate)
+        schedule = paths.yaw_schedule(rng, T, max_rate)
         steerable = np.ones(T, bool)
         for turn in where:  # a real turn is left as it was captured
             first, last = turn["frames"]
@@ -306,7 +200,7 @@ class TakeBuilder:
                 continue
             if any(np.linalg.norm(o.position[:2] - centre) < reach + 0.5 for o in objects):
                 continue
-            if not _in_room(centre[None], 0.8):
+            if not paths.in_room(centre[None], 0.8):
                 continue
             obstacle.position = np.array([centre[0], centre[1], 0.0])
             # the marker faces the walker at the moment it was placed
@@ -357,8 +251,8 @@ class TakeBuilder:
         approach = traj.yaw[max(0, before - int(FPS)):max(1, before)].mean()  # over a stride
         yaw_sit = float(approach + direction * np.pi)
         stand_angles = poses.stand_pose(layout, features.angles)
-        stepping, q_stand = _step_turn(model, data, layout, q_walk[-1], float(traj.yaw[-1]),
-                                       yaw_sit, stand_angles)
+        turning, q_stand = stepping.step_turn(model, data, layout, q_walk[-1],
+                                              float(traj.yaw[-1]), yaw_sit, stand_angles)
         g = np.array([np.cos(yaw_sit), np.sin(yaw_sit)])  # facing, away from the chair
         stand_xy = layout.root_pos(q_stand)[:2]
         chair = make_chair(rng)
@@ -367,13 +261,13 @@ class TakeBuilder:
         chair.position = np.array([*chair_xy, 0.0])
         chair.yaw = yaw_sit
         sit_xy = chair_xy + (-d / 2 + SIT_BACK_CLEARANCE_M) * g
-        if not _in_room(chair_xy[None], 0.8):
+        if not paths.in_room(chair_xy[None], 0.8):
             raise TakeRejected("the chair would stand outside the room")
         q_seated = poses.sit_pose(model, data, layout, stand_angles, chair.meta["seat_height"],
                                   sit_xy, yaw_sit)
-        frames = [q_walk, stepping]
+        frames = [q_walk, turning]
         s = poses.smoothstep((np.arange(SIT_DOWN_FRAMES) + 1) / SIT_DOWN_FRAMES)
-        down = _blend_qpos(layout, q_stand, q_seated, s)
+        down = stepping.blend_qpos(layout, q_stand, q_seated, s)
         lean = np.sin(np.pi * s) * 0.35  # lean forward on the way down
         down[:, layout.joint_qpos[poses.joint_index(layout, "abdomen_y")]] += lean
         down = poses.pin_feet(model, data, layout, down, q_stand, q_seated, s)
@@ -384,7 +278,7 @@ class TakeBuilder:
         qpos = np.vstack(frames)
         synthetic = np.r_[np.zeros(walk_n, bool), np.ones(len(qpos) - walk_n, bool)]
         take = self._take("sit", qpos, synthetic, [chair], features, traj=traj)
-        first = walk_n + len(stepping) + SIT_DOWN_FRAMES
+        first = walk_n + len(turning) + SIT_DOWN_FRAMES
         take.info["sit_frames"] = [first, first + SIT_STAY_FRAMES - 1]
         take.info["real_turns"] = where
         take.info["stepping_turn_deg"] = round(float(np.degrees(yaw_sit - traj.yaw[-1])), 1)
@@ -399,7 +293,7 @@ class TakeBuilder:
                           np.arange(reach_n) / (reach_n - 1)),
                       np.full(push_n, PUSH_TIME_SCALE)]
         T = len(scale)
-        schedule = np.r_[_yaw_schedule(rng, walk_n, WALK_YAW_RATE), np.zeros(T - walk_n)]
+        schedule = np.r_[paths.yaw_schedule(rng, walk_n, WALK_YAW_RATE), np.zeros(T - walk_n)]
         features = chain(self.walks, int(scale.sum()) + 20, rng)
         hold = np.r_[np.ones(walk_n), 1.0 - poses.smoothstep(np.arange(reach_n) / (reach_n - 1)),
                      np.zeros(push_n)]
@@ -423,7 +317,7 @@ class TakeBuilder:
                                                                            "chest_y")]
         synthetic = np.zeros(T, bool)
         box_pose = np.tile(np.r_[box.position, box.quat_wxyz()], (T, 1))
-        arms = _arm_qpos(layout)
+        arms = stepping.arm_qpos(layout)
         solved = poses.reach_start(layout, q[walk_n])[arms]
         for t in range(walk_n, T):
             advance = max(0.0, float((traj.position[t, :2] - traj.position[contact, :2]) @ f))
@@ -466,114 +360,3 @@ def _within(turns: list[dict], T: int) -> list[dict]:
     """The real turns that start before frame T, their frames clipped to the take."""
     return [dict(t, frames=[t["frames"][0], min(t["frames"][1], T - 1)]) for t in turns
             if t["frames"][0] < T]
-
-
-def _ankles(model, data, layout: JointLayout, qpos: np.ndarray) -> dict[str, np.ndarray]:
-    """World position of each ankle (the foot body's origin), by side "l" / "r"."""
-    data.qpos[:layout.nq] = qpos
-    mujoco.mj_kinematics(model, data)
-    return {side: data.xpos[model.body(f"{side}_foot").id].copy() for side in "lr"}
-
-
-def _sole_heights(model, data, layout: JointLayout, qpos: np.ndarray) -> dict[str, float]:
-    """Height of each foot's lowest sole point (m), by side "l" / "r"."""
-    data.qpos[:layout.nq] = qpos
-    mujoco.mj_kinematics(model, data)
-    return {side[0]: float(min(data.site_xpos[model.site(n).id, 2] for n in sites))
-            for side, sites in spec.FOOT_SITES.items()}
-
-
-def _step_turn(model, data, layout: JointLayout, q0: np.ndarray, yaw0: float, yaw1: float,
-               stand_angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A turn on the spot from q0 (heading yaw0, rad) into a relaxed stance facing yaw1.
-
-    Two or more steps of at most STEP_TURN_MAX_DEG each (the pace of the real turn-arounds),
-    STEP_FRAMES frames each. A step pivots the body about one planted ankle (the lower foot
-    first, then the feet alternate) while the other foot is lifted by up to STEP_LIFT_M and
-    set down where the stance puts it relative to the turned body; the steps but the last
-    also carry the body STEP_TURN_BACK_M in all backwards (against the final facing:
-    towards where the chair will stand, away from the path that led here, which a walking
-    turn leaves behind the walker). Joints blend into ``stand_angles``, the root's tilt into
-    upright; inverse kinematics of the legs places the ankles. Returns the frames (the last
-    is the stance) and the stance's qpos.
-    """
-    turn = yaw1 - yaw0
-    n = max(2, int(np.ceil(abs(np.degrees(turn)) / STEP_TURN_MAX_DEG)))
-    soles = _sole_heights(model, data, layout, q0)
-    pivot = min("lr", key=lambda side: soles[side])
-    stand = poses.put_on_floor(model, data, layout, layout.compose_qpos(
-        np.r_[layout.root_pos(q0)[:2], 1.0], yaw_quat(0.0), stand_angles))
-    # The stance's ankles relative to its root, in its heading frame (yaw 0 above).
-    rel = {side: a - layout.root_pos(stand) for side, a in
-           _ankles(model, data, layout, stand).items()}
-    ankles = _ankles(model, data, layout, q0)
-    xy, yaw = layout.root_pos(q0)[:2].copy(), yaw0
-    z0, z1 = layout.root_pos(q0)[2], layout.root_pos(stand)[2]
-    angles0 = layout.joint_angles(q0)
-    tilt0 = (Rotation.from_euler("z", -yaw0)
-             * Rotation.from_quat(layout.root_quat(q0)[[1, 2, 3, 0]]))
-    tilt1 = Rotation.from_quat(layout.root_quat(stand)[[1, 2, 3, 0]])
-    legs = [f"{side}_{b}_{a}" for side in "lr" for b in ("thigh", "shin") for a in "xyz"]
-    frames = []
-    for k in range(n):
-        other = "r" if pivot == "l" else "l"
-        d = turn / n
-        c, s_ = np.cos(d), np.sin(d)
-        v = xy - ankles[pivot][:2]
-        advance = (-STEP_TURN_BACK_M / (n - 1) if k < n - 1 else 0.0) * np.array(
-            [np.cos(yaw1), np.sin(yaw1)])
-        xy_end = (ankles[pivot][:2] + np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
-                  + advance)
-        yaw_end = yaw + d
-        c, s_ = np.cos(yaw_end), np.sin(yaw_end)
-        r = rel[other]
-        land = np.array([xy_end[0] + c * r[0] - s_ * r[1], xy_end[1] + s_ * r[0] + c * r[1],
-                         z1 + r[2]])
-        for u in (np.arange(STEP_FRAMES) + 1) / STEP_FRAMES:
-            w = float(poses.smoothstep(np.array([u]))[0])
-            total = (k + w) / n
-            c, s_ = np.cos(w * d), np.sin(w * d)
-            root_xy = (ankles[pivot][:2] + np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]])
-                       + w * advance)
-            tilt = Slerp([0.0, 1.0], Rotation.concatenate([tilt0, tilt1]))(total)
-            quat = (Rotation.from_euler("z", yaw + w * d) * tilt).as_quat()[[3, 0, 1, 2]]
-            q = layout.compose_qpos(np.r_[root_xy, (1 - total) * z0 + total * z1], quat,
-                                    (1 - total) * angles0 + total * stand_angles)
-            step = (1 - w) * ankles[other] + w * land
-            step[2] += STEP_LIFT_M * np.sin(np.pi * w)
-            frames.append(poses.solve_ik(model, data, layout, q, {
-                f"{pivot}_foot": ankles[pivot], f"{other}_foot": step}, legs))
-        xy, yaw = xy_end, yaw_end
-        ankles[other] = land
-        pivot = other
-    out = np.array(frames)
-    quat = out[:, layout.root_qpos + 3:layout.root_qpos + 7]
-    quat[np.sum(quat * layout.root_quat(q0), axis=1) < 0] *= -1
-    return out, out[-1].copy()
-
-
-def _arm_qpos(layout: JointLayout) -> np.ndarray:
-    names = [f"{s}_{b}_{a}" for s in "lr" for b in ("upper_arm", "forearm") for a in "xyz"]
-    return layout.joint_qpos[[poses.joint_index(layout, n) for n in names]]
-
-
-def _blend_qpos(layout: JointLayout, q0: np.ndarray, q1: np.ndarray, s: np.ndarray,
-                yaw_from: float | None = None, yaw_to: float | None = None) -> np.ndarray:
-    """Frames from q0 to q1 at the blend weights s: joints and root position linearly, the
-    root orientation by slerp (or, given yaw_from/yaw_to, about z through that yaw range,
-    so that a half turn goes the chosen way round)."""
-    out = q0 + s[:, None] * (q1 - q0)
-    r0 = Rotation.from_quat(layout.root_quat(q0)[[1, 2, 3, 0]])
-    r1 = Rotation.from_quat(layout.root_quat(q1)[[1, 2, 3, 0]])
-    if yaw_from is None:
-        rot = Slerp([0.0, 1.0], Rotation.concatenate([r0, r1]))(s)
-    else:
-        yaw = yaw_from + s * (yaw_to - yaw_from)
-        tilt0 = Rotation.from_euler("z", -yaw_from) * r0
-        tilt1 = Rotation.from_euler("z", -yaw_to) * r1
-        tilt = Slerp([0.0, 1.0], Rotation.concatenate([tilt0, tilt1]))(s)
-        rot = Rotation.from_euler("z", yaw[:, None]) * tilt
-    quat = rot.as_quat()[:, [3, 0, 1, 2]]
-    quat[np.sum(quat * layout.root_quat(q0), axis=1) < 0] *= -1
-    out[:, layout.root_qpos + 3:layout.root_qpos + 7] = quat
-    return out

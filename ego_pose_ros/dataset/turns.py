@@ -20,6 +20,8 @@ Angles are radians unless a name says deg; "left" is a positive heading change (
 
 from __future__ import annotations
 
+import json
+import sys
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -30,6 +32,8 @@ from scipy.ndimage import uniform_filter1d
 
 from ego_pose_ros.dataset.walks import WalkFeatures, mirror
 from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.motion.retarget import load_motion
 
 SMOOTH_S = 1.0  # the heading is averaged over about one stride (two steps) ...
 TURNING_RATE_DEG_S = 15.0  # ... and a walk whose averaged heading turns faster is turning
@@ -144,9 +148,6 @@ def load_turns(folder: str | Path | None = None, model: mujoco.MjModel | None = 
     """Every turn of every BVH trial in ``folder`` (default: the shipped ones), and, with
     ``mirrored``, each again reflected left for right. Raises ValueError for a folder
     without BVH files."""
-    from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.motion.retarget import load_motion
-
     folder = turns_dir() if folder is None else Path(folder)
     files = sorted(folder.glob("*.bvh"))
     if not files:
@@ -172,9 +173,6 @@ def turn_stats(turns: list[TurnClip]) -> list[dict]:
 
 def main() -> None:
     """``python -m ego_pose_ros.dataset.turns [FOLDER]``: the real turns found, as JSON."""
-    import json
-    import sys
-
     turns = load_turns(sys.argv[1] if len(sys.argv) > 1 else None, mirrored=False)
     print(json.dumps({"turns": turn_stats(turns),
                       "synth_max_yaw_rate_deg_s": SYNTH_MAX_YAW_RATE_DEG_S}, indent=1))

@@ -27,10 +27,11 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from ego_pose_ros import geometry
+from ego_pose_ros.geometry import heading
 from ego_pose_ros.humanoid import spec
 from ego_pose_ros.humanoid.kinematics import forward_kinematics
 from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.motion.motion import Motion
 
 BLEND_FRAMES = 8
@@ -39,11 +40,6 @@ STANCE_HEIGHT_M = 0.06  # ... with its lowest point this close to the floor is p
 FEET = tuple(spec.FOOT_SITES)  # the order of the feet in WalkFeatures.feet: right, left
 # Clips with these defects are not used to build takes: they are not clean walks.
 EXCLUDED_DEFECTS = ("root_backtracking", "uneven_floor")
-
-
-def heading(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Yaw (rad) of the root's forward (x) axis projected on the floor."""
-    return geometry.heading(quat_wxyz)
 
 
 def _rot_z(yaw) -> Rotation:
@@ -79,8 +75,6 @@ class WalkFeatures:
                     model: mujoco.MjModel | None = None) -> "WalkFeatures":
         """Features of a retargeted (floor-placed) motion; ``model`` (default: the shipped
         humanoid) gives the soles' positions."""
-        from ego_pose_ros.humanoid.model import load_model
-
         pos = layout.root_pos(motion.qpos)
         quat = layout.root_quat(motion.qpos)
         yaw = np.unwrap(heading(quat))

@@ -17,65 +17,20 @@ the window's horizon, or the take's last frame.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics import reward as rw
 from ego_pose_ros.dynamics.action import target_angles
-from ego_pose_ros.dynamics.failsafe import FailSafe
+from ego_pose_ros.dynamics.config import EnvConfig
 from ego_pose_ros.dynamics.observation import (ObjectBatch, ObservationLayout, observations,
-                                              vio_camera)
+                                               vio_camera)
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.placement import anchored, kinematic_state, root_yaw
 from ego_pose_ros.scene.objects import SceneObject
-
-
-@dataclass(frozen=True)
-class EnvConfig:
-    horizon: int = 90  # control steps per episode (3 s)
-    max_root_error_m: float = 0.5
-    # 150 Hz physics, 5 substeps per 30 Hz control step: measured to track as well as 450 Hz x 15
-    # (PD tracking of the true poses of 24 takes: 126 vs 119 falls, E_joint 0.589 vs 0.610 rad,
-    # E_root 1.88 vs 1.79) at 2.6x less cost; see docs/PERFORMANCE.md.
-    physics_hz: float = 150.0
-    substeps: int = 5
-    start_frames: tuple = ()  # draw the start among these frames only (empty: any frame)
-    # share of episodes that start from the kinematic pose of the frame (moving with the
-    # kinematic velocities, placed at the true root position and heading) instead of the
-    # ground truth: the state the test-time fail-safe resets to
-    kinematic_init_fraction: float = 0.0
-    # the kinematic root relative to the simulated one in the state (ObservationLayout)
-    root_target: bool = True
-    # the VIO camera against the simulated head camera in the state (ObservationLayout)
-    vio_head: bool = False
-    weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
-    # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
-    # from before it gets the default
-    failsafe: FailSafe = field(default_factory=FailSafe)
-    # egopose: the hinge angles its absolute action is centred on (EgoPose's a_ref, the mean
-    # training pose; empty: the zero pose, as checkpoints from before it were trained)
-    action_ref: tuple = ()
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "EnvConfig":
-        d = dict(d)
-        d["start_frames"] = tuple(d.get("start_frames", ()))
-        d["action_ref"] = tuple(d.get("action_ref", ()))
-        if "weights" in d:
-            d["weights"] = rw.RewardWeights(**d["weights"])
-        if isinstance(d.get("failsafe"), dict):
-            d["failsafe"] = FailSafe(**d["failsafe"])
-        return cls(**d)
-
 
 MAX_SCENE_STATES = 8  # per environment; each is 0.6 MB, and another costs 1 ms to make
 

@@ -26,15 +26,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from ego_pose_ros.checkpoint import CheckpointError, load_checked
 from ego_pose_ros.dynamics import action as act
-from ego_pose_ros.dynamics.env import EnvConfig
-from ego_pose_ros.humanoid.placement import kinematic_state
+from ego_pose_ros.dynamics.config import EnvConfig
 from ego_pose_ros.dynamics.observation import ObservationLayout, observation, vio_camera
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
-from ego_pose_ros.kinematic.checkpoint import (  # noqa: F401 (CheckpointError, save: re-export)
-    CheckpointError, load_checked, save)
+from ego_pose_ros.humanoid.placement import kinematic_state
 from ego_pose_ros.scene.objects import SceneObject
 
 FPS = 30.0  # the camera's frame rate: one control step per image

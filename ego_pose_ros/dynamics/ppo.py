@@ -1,4 +1,5 @@
-"""`ego_pose train-policy`: PPO for the physics policy (ours, or the EgoPose baseline).
+"""PPO for the physics policy (ours, or the EgoPose baseline): `ego_pose train-policy`
+(dynamics/train.py) and test-time fine-tuning (dynamics/finetune.py) run it.
 
 Per iteration, ``workers`` processes (dynamics/rollout.py; or Ray actors with ``--ray``:
 ego_pose_ros/cluster.py) each collect ``samples_per_iter / workers`` control steps
@@ -19,27 +20,28 @@ to ``<out>.curves.png``, and the per-iteration log to ``<out>.train.json``.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 import os
 import platform
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from ego_pose_ros.atomic import replacing
+from ego_pose_ros import checkpoint as ckpt
 from ego_pose_ros.configfile import from_yaml
+from ego_pose_ros.dataset.reader import check_split_key
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.env import EnvConfig
-from ego_pose_ros.dynamics.failsafe import FailSafe
-from ego_pose_ros.dynamics.reference import TARGETS, TakeReference
-from ego_pose_ros.dynamics.reward import TERMS
-from ego_pose_ros.dynamics.rollout import END_REASONS, RayWorkerPool, WorkerPool, imitation_env
+from ego_pose_ros.dynamics.config import EnvConfig
+from ego_pose_ros.dynamics.reference import TARGETS
+from ego_pose_ros.dynamics.rollout import RayWorkerPool, WorkerPool
+from ego_pose_ros.dynamics.run_state import (RunningStats, load_networks, log_line, log_row,
+                                             make_payload, numpy_weights, widened, write_curves,
+                                             write_log)
 
 
 @dataclass(frozen=True)
@@ -89,24 +91,9 @@ class PPOConfig:
     """Normalised observations are clipped to +-obs_clip."""
     value_warmup_iters: int = 2
     """Iterations at the start that train the value function only."""
-    horizon: int = 90
-    """Control steps per episode window."""
-    max_root_error_m: float = 0.5
-    """Episode ends when the root strays farther than this from the truth."""
-    start_frames: tuple = ()
-    """Start episodes at these frames only (empty: reference state initialisation anywhere)."""
-    kinematic_init_fraction: float = 0.0
-    """Share of episodes started from the kinematic pose (the test-time reset) instead of the
-    ground truth (EnvConfig)."""
-    root_target: bool = True
-    """The kinematic root relative to the simulated one in the state (ObservationLayout)."""
-    vio_head: bool = False
-    """The VIO camera against the simulated head camera in the state (ObservationLayout,
-    v_t)."""
-    failsafe_tilt_deg: float = 20.0
-    """Episode ends when the root tilt is this far from the kinematic pose's (FailSafe)."""
-    failsafe_head_m: float = 0.5
-    """Episode ends when the head camera is this far from the VIO camera (FailSafe)."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The environment's settings (dynamics/config.py): episode windows, start states, what
+    the state holds, the fail-safe; a nested mapping ``env:`` in a config file."""
     checkpoint_every: int = 10
     threads: int = 2
     """torch CPU threads of the main process (its update), without ``parallel_update``."""
@@ -126,8 +113,6 @@ class PPOConfig:
     ``cross_subject_split`` (the held-out subjects are never seen)."""
 
     def __post_init__(self):
-        from ego_pose_ros.dataset.reader import check_split_key
-
         check_split_key(self.split_key)
         if self.targets not in TARGETS:
             raise ValueError(f"targets must be one of {TARGETS}, found {self.targets!r}")
@@ -147,12 +132,6 @@ class PPOConfig:
             out[num_joints:] = float(self.wrench_log_std)
         return out
 
-    def env_config(self) -> EnvConfig:
-        return EnvConfig(horizon=self.horizon, max_root_error_m=self.max_root_error_m,
-                         start_frames=tuple(self.start_frames),
-                         kinematic_init_fraction=self.kinematic_init_fraction,
-                         root_target=self.root_target, vio_head=self.vio_head,
-                         failsafe=FailSafe(self.failsafe_tilt_deg, self.failsafe_head_m))
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,
@@ -172,55 +151,7 @@ def gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,
     return adv, adv + values
 
 
-class RunningStats:
-    """Mean and variance over every observation seen (parallel update of Chan et al.)."""
-
-    def __init__(self, dim: int):
-        self.mean, self.var, self.count = np.zeros(dim), np.ones(dim), 1e-4
-
-    def update(self, x: np.ndarray) -> None:
-        m, v, n = x.mean(0), x.var(0), len(x)
-        delta, total = m - self.mean, self.count + n
-        self.mean = self.mean + delta * n / total
-        self.var = (self.var * self.count + v * n + delta ** 2 * self.count * n / total) / total
-        self.count = total
-
-
 # -- training --------------------------------------------------------------------------------
-def widened(payload: dict, obs_layout) -> tuple[dict, slice | None]:
-    """A starting policy for a run whose observation layout is ``obs_layout``: the payload
-    itself where the layouts agree; where the run's adds the VIO part v_t at the end (the
-    starting policy's observation is a prefix), the payload with both networks' first layers
-    given zero weights for the new values (the start behaves exactly as the starting policy)
-    and placeholder statistics for them, and the slice of the new values."""
-    have = {"vio_head": False, **payload["obs_layout"]}  # checkpoints from before v_t
-    want = obs_layout.describe()
-    if have == want:
-        return payload, None
-    same = {k: v for k, v in have.items() if k not in ("parts", "vio_head")} == \
-        {k: v for k, v in want.items() if k not in ("parts", "vio_head")}
-    old_dim = payload["obs_mean"].shape[0]
-    if not (same and not have.get("vio_head") and want["vio_head"]
-            and {k: v for k, v in want["parts"].items() if k != "v"} == have["parts"]
-            and want["parts"]["v"][0] == old_dim):
-        raise ValueError("the starting policy's observation layout differs from the "
-                         "environment's (only adding the VIO part v_t is supported)")
-    new = obs_layout.dim - old_dim
-    out = dict(payload)
-    for net in ("policy", "value"):
-        weights = dict(payload[net])
-        key = next(k for k in weights if k.endswith("0.weight"))
-        w = weights[key]
-        weights[key] = torch.cat([w, torch.zeros(w.shape[0], new, dtype=w.dtype)], dim=1)
-        out[net] = weights
-    out["obs_mean"] = torch.cat([payload["obs_mean"], torch.zeros(new,
-                                                                  dtype=payload["obs_mean"].dtype)])
-    out["obs_var"] = torch.cat([payload["obs_var"], torch.ones(new,
-                                                               dtype=payload["obs_var"].dtype)])
-    out["obs_layout"] = want
-    return out, slice(old_dim, obs_layout.dim)
-
-
 def plateaued(history: list[dict], window: int, tol: float) -> bool:
     """The stopping rule of ``plateau_iters``: the mean reward per step of the last
     ``window`` policy-training iterations at most ``tol`` above the ``window`` before."""
@@ -229,31 +160,6 @@ def plateaued(history: list[dict], window: int, tol: float) -> bool:
         return False
     return float(np.mean(rewards[-window:])) - float(np.mean(rewards[-2 * window:-window])) \
         <= tol
-
-
-def _numpy_weights(net: torch.nn.Module) -> dict:
-    return {k: v.detach().numpy().copy() for k, v in net.mean.state_dict().items()}
-
-
-def _plain(d: dict) -> dict:
-    """A dict of plain Python values (tuples as lists), as weights-only loading needs."""
-    return {k: _plain(v) if isinstance(v, dict) else list(v) if isinstance(v, tuple) else v
-            for k, v in d.items()}
-
-
-def make_payload(cfg: PPOConfig, obs_layout, joint_names, policy_net, value_net, stats,
-                 env_config: dict, extra: dict) -> dict:
-    return {"format": pol.FORMAT, "version": pol.VERSION, "variant": cfg.variant,
-            "obs_layout": obs_layout.describe(), "joint_names": list(joint_names),
-            "hidden": list(cfg.hidden), "log_std": float(cfg.log_std),
-            "policy": {f"mean.{k}": v for k, v in policy_net.mean.state_dict().items()},
-            "value": value_net.state_dict(),
-            "obs_mean": torch.tensor(stats.mean, dtype=torch.float64),
-            "obs_var": torch.tensor(stats.var, dtype=torch.float64),
-            "obs_count": float(stats.count), "obs_clip": float(cfg.obs_clip),
-            "env_config": env_config,
-            "config": _plain(asdict(cfg)),
-            **extra}
 
 
 def _value_update(value_net, opt_v, obs, ret, minibatches, max_grad_norm: float) -> float:
@@ -273,12 +179,6 @@ def log_prob(act: torch.Tensor, mean: torch.Tensor, inv_var: torch.Tensor) -> to
     """The Gaussian policy's log-probability of actions, up to the constant that the ratio
     of two of them cancels (the standard deviation is fixed)."""
     return -0.5 * (inv_var * (act - mean) ** 2).sum(1)
-
-
-def _load_networks(policy_net, value_net, payload: dict) -> None:
-    """A checkpoint payload's networks into the run's (the policy's mean MLP, the value)."""
-    policy_net.mean.load_state_dict({k.split(".", 1)[1]: v for k, v in payload["policy"].items()})
-    value_net.load_state_dict(payload["value"])
 
 
 def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv_var,
@@ -303,102 +203,141 @@ def _policy_update(policy_net, opt_pi, obs, act, adv, old_logp, minibatches, inv
     return loss_sum, clip_frac, kl_sum
 
 
-def train_policy(ref_paths: list[Path], out: str | Path, cfg: PPOConfig, resume: bool = False,
-                 log=print, meta: dict | None = None,
-                 init_from: str | Path | None = None, ray: str | None = None) -> dict:
-    """Imitation training (stage 2) over the take references ``ref_paths``. The EgoPose
-    baseline's action is centred on the mean true pose of these takes (its a_ref).
-    ``init_from``: a checkpoint of the same variant and state whose networks and observation
-    statistics a new run starts from (the kinematic run after an imitation run). ``ray``:
-    see :func:`train_ppo`."""
-    env_config = cfg.env_config()
-    if cfg.variant == "egopose":
-        env_config = dataclasses.replace(env_config, action_ref=tuple(
-            float(v) for v in mean_joint_angles(ref_paths)))
-    make_env = functools.partial(imitation_env, [str(r) for r in ref_paths], cfg.variant,
-                                 env_config.to_dict(), cfg.targets)
-    start_from = None
-    if init_from is not None:
-        from ego_pose_ros.humanoid.layout import JointLayout
-        from ego_pose_ros.humanoid.model import load_model
-
-        start_from = pol.load(init_from, JointLayout.from_model(load_model()).joint_names)
-        if start_from["variant"] != cfg.variant:
-            raise ValueError(f"{init_from}: a {start_from['variant']} checkpoint cannot start "
-                             f"a {cfg.variant} run")
-        meta = {**(meta or {}), "init_from": str(init_from)}
-    return train_ppo(make_env, out, cfg, _plain(env_config.to_dict()), resume, log, meta,
-                     start_from, ray)
+MACHINE = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
-def mean_joint_angles(ref_paths: list[Path]) -> np.ndarray:
-    """(J,) the mean true hinge angles over every frame of the takes."""
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
+@dataclass
+class Learner:
+    """The networks, their optimisers and the observation statistics: what the updates change
+    and a checkpoint keeps."""
 
-    layout = JointLayout.from_model(load_model())
-    total, frames = np.zeros(layout.num_joints), 0
-    for path in ref_paths:
-        angles = layout.joint_angles(TakeReference.load(Path(path)).gt_qpos)
-        total += angles.sum(axis=0)
-        frames += len(angles)
-    return total / max(frames, 1)
+    policy: pol.PolicyNet
+    value: pol.ValueNet
+    opt_pi: torch.optim.Adam
+    opt_v: torch.optim.Adam
+    stats: RunningStats
+
+    @classmethod
+    def new(cls, cfg: PPOConfig, obs_dim: int, action_dim: int) -> "Learner":
+        policy_net = pol.PolicyNet(obs_dim, action_dim, tuple(cfg.hidden))
+        value_net = pol.ValueNet(obs_dim, tuple(cfg.hidden))
+        return cls(policy_net, value_net,
+                   torch.optim.Adam(policy_net.parameters(), lr=cfg.policy_lr),
+                   torch.optim.Adam(value_net.parameters(), lr=cfg.value_lr),
+                   RunningStats(obs_dim))
+
+    def load(self, payload: dict, optimisers: bool) -> None:
+        """A payload's networks and statistics (and, to resume, its optimisers' states)."""
+        load_networks(self.policy, self.value, payload)
+        if optimisers:
+            self.opt_pi.load_state_dict(payload["opt_policy"])
+            self.opt_v.load_state_dict(payload["opt_value"])
+        self.stats.mean = payload["obs_mean"].numpy().copy()
+        self.stats.var = payload["obs_var"].numpy().copy()
+        self.stats.count = float(payload["obs_count"])
+
+
+def _samples(batches: list[dict], learner: Learner, cfg: PPOConfig) -> dict:
+    """An iteration's samples for the updates: normalised observations (with the statistics
+    the workers used), actions, values, and GAE advantages (normalised) and returns."""
+    norm = pol.Normaliser(learner.stats.mean, learner.stats.var, cfg.obs_clip)
+    obs_raw = np.concatenate([b["obs"] for b in batches])
+    obs = torch.tensor(norm.apply_(obs_raw.astype(float)), dtype=torch.float32)
+    nxt = torch.tensor(norm.apply_(np.concatenate([b["next_obs"] for b in batches])
+                                   .astype(float)), dtype=torch.float32)
+    act = torch.tensor(np.concatenate([b["act"] for b in batches]))
+    with torch.no_grad():
+        v, v_next = learner.value(obs).numpy(), learner.value(nxt).numpy()
+        old_mean = learner.policy(obs)
+    adv, ret, start = [], [], 0
+    for b in batches:
+        n = len(b["rew"])
+        a_, r_ = gae(b["rew"], v[start:start + n], v_next[start:start + n], b["term"],
+                     b["end"], cfg.gamma, cfg.lam)
+        adv.append(a_)
+        ret.append(r_)
+        start += n
+    adv = torch.tensor(np.concatenate(adv), dtype=torch.float32)
+    ret = torch.tensor(np.concatenate(ret), dtype=torch.float32)
+    return {"obs_raw": obs_raw, "obs": obs, "act": act, "old_mean": old_mean,
+            "adv": (adv - adv.mean()) / (adv.std() + 1e-8), "ret": ret}
+
+
+def _update(learner: Learner, s: dict, cfg: PPOConfig, log_std: np.ndarray, train_pi: bool,
+            side: ThreadPoolExecutor | None) -> dict:
+    """``epochs`` passes over minibatches: the value loss always, the clipped surrogate
+    unless ``train_pi`` is false; side by side on ``side`` where given. Mean losses, clip
+    fraction and approximate KL per minibatch."""
+    inv_var = torch.tensor(np.exp(-2 * log_std), dtype=torch.float32)
+    old_logp = log_prob(s["act"], s["old_mean"], inv_var)
+    N = len(s["adv"])
+    # the same minibatches for both networks, drawn as the epochs would draw them
+    perms = [torch.randperm(N) for _ in range(cfg.epochs)]
+    minibatches = [idx for perm in perms for idx in perm.split(cfg.minibatch)]
+    value_job = functools.partial(_value_update, learner.value, learner.opt_v, s["obs"],
+                                  s["ret"], minibatches, cfg.max_grad_norm)
+    policy_job = functools.partial(_policy_update, learner.policy, learner.opt_pi, s["obs"],
+                                   s["act"], s["adv"], old_logp, minibatches, inv_var, cfg)
+    if side is not None and train_pi:
+        value_future = side.submit(value_job)
+        pi_loss_sum, clip_frac, kl_sum = policy_job()
+        v_loss_sum = value_future.result()
+    else:
+        v_loss_sum = value_job()
+        pi_loss_sum, clip_frac, kl_sum = policy_job() if train_pi else (0.0, 0.0, 0.0)
+    steps = len(minibatches)
+    return {"value_loss": v_loss_sum / steps, "policy_loss": pi_loss_sum / steps,
+            "clip_fraction": clip_frac / steps, "approx_kl": kl_sum / steps}
+
+
+def _start(learner: Learner, out: Path, cfg: PPOConfig, probe, start_from: dict | None,
+           resume: bool, log) -> tuple[list[dict], int, float, slice | None]:
+    """Where a run starts: fresh; from another run's networks (``start_from``, widened to
+    this run's observation, the slice of the values it did not have returned); or, with
+    ``resume`` and a checkpoint at ``out``, where that checkpoint stopped (its history,
+    iteration and wall time)."""
+    fresh = None
+    if start_from is not None and not (resume and out.is_file()):
+        start_from, fresh = widened(start_from, probe.obs_layout)
+        learner.load(start_from, optimisers=False)
+    if not (resume and out.is_file()):
+        return [], 0, 0.0, fresh
+    payload = pol.load(out, probe.layout.joint_names)
+    if payload["variant"] != cfg.variant:
+        raise ValueError(f"{out}: a {payload['variant']} checkpoint cannot resume as "
+                         f"{cfg.variant}")
+    learner.load(payload, optimisers=True)
+    it, elapsed_before = payload["iteration"], payload["wall_seconds"]
+    log(f"resuming {out} at iteration {it} ({elapsed_before / 60:.1f} min spent)")
+    torch.manual_seed(cfg.seed + it)
+    return json.loads(payload["history"]), it, elapsed_before, fresh
 
 
 def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
               resume: bool = False, log=print, meta: dict | None = None,
               start_from: dict | None = None, ray: str | None = None) -> dict:
     """PPO on the environments ``make_env`` builds. ``env_config``: the physics settings the
-    checkpoint's users simulate with. ``start_from``: a policy payload whose networks and
-    observation statistics the run starts from (fine-tuning). ``ray``: run the rollout
-    workers as Ray actors, on this machine ("local") or the cluster at this address (None:
-    worker processes here)."""
+    checkpoint's users simulate with. ``start_from``: a policy payload to start from (as
+    fine-tuning does). ``ray``: the rollout workers as Ray actors, on this machine ("local")
+    or the cluster at this address (None: worker processes here)."""
     out = Path(out)
     torch.set_num_threads(1 if cfg.parallel_update else cfg.threads)
     # the value and the policy updates are independent given the iteration's samples
-    side = ThreadPoolExecutor(1, thread_name_prefix="value_update") if cfg.parallel_update \
-        else None
+    side = ThreadPoolExecutor(1, thread_name_prefix="value") if cfg.parallel_update else None
     torch.manual_seed(cfg.seed)
     probe = make_env()
-    layout = probe.layout
-    obs_layout, D, A = probe.obs_layout, probe.obs_layout.dim, probe.action_space.shape[0]
+    layout, obs_layout, names = probe.layout, probe.obs_layout, probe.reward_term_names
+    A = probe.action_space.shape[0]
     log_std = cfg.log_stds(A, layout.num_joints)
-    policy_net = pol.PolicyNet(D, A, tuple(cfg.hidden))
-    value_net = pol.ValueNet(D, tuple(cfg.hidden))
-    opt_pi = torch.optim.Adam(policy_net.parameters(), lr=cfg.policy_lr)
-    opt_v = torch.optim.Adam(value_net.parameters(), lr=cfg.value_lr)
-    stats = RunningStats(D)
-    history: list[dict] = []
-    start_iter, elapsed_before = 0, 0.0
-    fresh = None  # observation values the starting policy did not have
-    if start_from is not None and not (resume and out.is_file()):
-        start_from, fresh = widened(start_from, obs_layout)
-        _load_networks(policy_net, value_net, start_from)
-        stats.mean = start_from["obs_mean"].numpy().copy()
-        stats.var = start_from["obs_var"].numpy().copy()
-        stats.count = float(start_from["obs_count"])
-    if resume and out.is_file():
-        payload = pol.load(out, layout.joint_names)
-        if payload["variant"] != cfg.variant:
-            raise ValueError(f"{out}: a {payload['variant']} checkpoint cannot resume as "
-                             f"{cfg.variant}")
-        _load_networks(policy_net, value_net, payload)
-        opt_pi.load_state_dict(payload["opt_policy"])
-        opt_v.load_state_dict(payload["opt_value"])
-        stats.mean, stats.var = payload["obs_mean"].numpy(), payload["obs_var"].numpy()
-        stats.count = payload["obs_count"]
-        history = json.loads(payload["history"])
-        start_iter, elapsed_before = payload["iteration"], payload["wall_seconds"]
-        log(f"resuming {out} at iteration {start_iter} ({elapsed_before / 60:.1f} min spent)")
-        torch.manual_seed(cfg.seed + start_iter)
-    seed = cfg.seed + 7919 * start_iter
+    learner = Learner.new(cfg, obs_layout.dim, A)
+    history, it, elapsed_before, fresh = _start(learner, out, cfg, probe, start_from, resume,
+                                                log)
+    seed = cfg.seed + 7919 * it
     if ray is None:
         pool = WorkerPool(make_env, cfg.workers, seed, cfg.envs_per_worker)
     else:  # the same workers as Ray actors (ego_pose_ros/cluster.py)
         pool = RayWorkerPool(make_env, cfg.workers, seed, cfg.envs_per_worker, ray)
-    names = probe.reward_term_names
     t_start = time.perf_counter()
-    it = start_iter
     stopped = "budget"
 
     def elapsed() -> float:
@@ -406,88 +345,36 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
 
     def checkpoint() -> None:
         extra = {"iteration": it, "wall_seconds": elapsed(), "history": json.dumps(history),
-                 "opt_policy": opt_pi.state_dict(), "opt_value": opt_v.state_dict(),
+                 "opt_policy": learner.opt_pi.state_dict(),
+                 "opt_value": learner.opt_v.state_dict(),
                  "samples": int(sum(h["samples"] for h in history)),
-                 "machine": f"{platform.processor() or platform.machine()}, "
-                            f"{os.cpu_count()} cores", **(meta or {})}
-        pol.save(out, make_payload(cfg, obs_layout, layout.joint_names, policy_net,
-                                   value_net, stats, env_config, extra))
+                 "machine": MACHINE, **(meta or {})}
+        ckpt.save(out, make_payload(cfg, obs_layout, layout.joint_names, learner.policy,
+                                   learner.value, learner.stats, env_config, extra))
 
     try:
         while it < cfg.iterations and elapsed() < cfg.max_minutes * 60:
+            # rollout: every worker's environments with the current policy
             t_iter = time.perf_counter()
-            batches = pool.collect(_numpy_weights(policy_net), stats.mean, stats.var,
-                                   cfg.obs_clip, log_std, cfg.samples_per_iter)
+            batches = pool.collect(numpy_weights(learner.policy), learner.stats.mean,
+                                   learner.stats.var, cfg.obs_clip, log_std, cfg.samples_per_iter)
             t_collect = time.perf_counter() - t_iter
-            norm = pol.Normaliser(stats.mean, stats.var, cfg.obs_clip)
-            obs_raw = np.concatenate([b["obs"] for b in batches])
-            obs = torch.tensor(norm.apply_(obs_raw.astype(float)), dtype=torch.float32)
-            nxt = torch.tensor(norm.apply_(np.concatenate([b["next_obs"] for b in batches])
-                                           .astype(float)), dtype=torch.float32)
-            act = torch.tensor(np.concatenate([b["act"] for b in batches]))
-            with torch.no_grad():
-                v, v_next = value_net(obs).numpy(), value_net(nxt).numpy()
-                old_mean = policy_net(obs)
-            adv, ret, start = [], [], 0
-            for b in batches:
-                n = len(b["rew"])
-                a_, r_ = gae(b["rew"], v[start:start + n], v_next[start:start + n], b["term"],
-                             b["end"], cfg.gamma, cfg.lam)
-                adv.append(a_)
-                ret.append(r_)
-                start += n
-            adv = torch.tensor(np.concatenate(adv), dtype=torch.float32)
-            ret = torch.tensor(np.concatenate(ret), dtype=torch.float32)
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-            inv_var = torch.tensor(np.exp(-2 * log_std), dtype=torch.float32)
-            old_logp = log_prob(act, old_mean, inv_var)
-            N = len(adv)
+            # advantages and the updates
+            samples = _samples(batches, learner, cfg)
             train_pi = it >= cfg.value_warmup_iters
-            # the same minibatches for both networks, drawn as the epochs would draw them
-            perms = [torch.randperm(N) for _ in range(cfg.epochs)]
-            minibatches = [idx for perm in perms for idx in perm.split(cfg.minibatch)]
-            value_job = functools.partial(_value_update, value_net, opt_v, obs, ret,
-                                          minibatches, cfg.max_grad_norm)
-            policy_job = functools.partial(_policy_update, policy_net, opt_pi, obs, act, adv,
-                                           old_logp, minibatches, inv_var, cfg)
-            if side is not None and train_pi:
-                value_future = side.submit(value_job)
-                pi_loss_sum, clip_frac, kl_sum = policy_job()
-                v_loss_sum = value_future.result()
-            else:
-                v_loss_sum = value_job()
-                pi_loss_sum, clip_frac, kl_sum = policy_job() if train_pi else (0.0, 0.0, 0.0)
-            steps = len(minibatches)
-            stats.update(obs_raw.astype(float))
+            losses = _update(learner, samples, cfg, log_std, train_pi, side)
+            obs_raw = samples["obs_raw"]
+            learner.stats.update(obs_raw.astype(float))
             if fresh is not None:  # new values: their statistics from their first samples
-                stats.mean[fresh] = obs_raw[:, fresh].mean(0)
-                stats.var[fresh] = obs_raw[:, fresh].var(0)
+                learner.stats.mean[fresh] = obs_raw[:, fresh].mean(0)
+                learner.stats.var[fresh] = obs_raw[:, fresh].var(0)
                 fresh = None
-            episodes = [e for b in batches for e in b["episodes"]]
-            terms = np.concatenate([b["terms"] for b in batches]).mean(0)
+            # the log
             it += 1
-            seconds = time.perf_counter() - t_iter
-            row = {"iteration": it, "samples": N, "reward": float(np.mean(
-                np.concatenate([b["rew"] for b in batches]))),
-                "episode_return": float(np.mean([e[0] for e in episodes])) if episodes else None,
-                "episode_length": float(np.mean([e[1] for e in episodes])) if episodes else None,
-                "episodes": len(episodes), "falls": int(sum(e[2] for e in episodes)),
-                "ends": {r: sum(e[3] == r for e in episodes) for r in END_REASONS},
-                **{t: float(x) for t, x in zip(names, terms)},
-                "value_loss": v_loss_sum / steps, "policy_loss": pi_loss_sum / steps,
-                "clip_fraction": clip_frac / steps, "approx_kl": kl_sum / steps,
-                "collect_s": t_collect,
-                "iteration_s": seconds, "samples_per_s": N / t_collect,
-                "wall_minutes": elapsed() / 60}
-            row["policy_trained"] = bool(train_pi)
+            row = log_row(it, batches, names, losses, t_collect, time.perf_counter() - t_iter,
+                           elapsed() / 60, train_pi)
             history.append(row)
-            log(f"it {it:4d}  reward {row['reward']:.3f}  ep_len {row['episode_length'] or 0:5.1f}"
-                f"  falls {row['falls']:3d}/{row['episodes']:3d}  failsafe "
-                f"{row['ends']['failsafe']:3d}  lost {row['ends']['lost']:3d}"
-                f"  v_loss {row['value_loss']:.4f}"
-                f"  clip {row['clip_fraction']:.3f}  kl {row['approx_kl']:.4f}"
-                f"  {row['samples_per_s']:.0f} samples/s"
-                f"  {row['wall_minutes']:.1f} min")
+            log(log_line(row))
             if it % cfg.checkpoint_every == 0:
                 checkpoint()
                 write_curves(history, out, names)
@@ -502,33 +389,6 @@ def train_ppo(make_env, out: str | Path, cfg: PPOConfig, env_config: dict,
             side.shutdown()
     checkpoint()
     write_curves(history, out, names)
-    Path(str(out.with_suffix("")) + ".train.json").write_text(json.dumps(
-        {"config": asdict(cfg), "history": history, "wall_seconds": elapsed(),
-         "stopped": stopped}, indent=1))
+    write_log(out, asdict(cfg), history, elapsed(), stopped)
     return {"iterations": it, "wall_seconds": elapsed(), "history": history,
             "stopped": stopped}
-
-
-def write_curves(history: list[dict], out: Path, names: tuple[str, ...] = TERMS) -> None:
-    if not history:
-        return
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    samples = np.cumsum([h["samples"] for h in history]) / 1e6
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
-    ax[0].plot(samples, [h["reward"] for h in history])
-    ax[0].set(xlabel="samples (M)", ylabel="mean reward per step", title="reward")
-    ax[1].plot(samples, [h["episode_length"] or 0 for h in history])
-    ax[1].set(xlabel="samples (M)", ylabel="control steps", title="episode length")
-    for t in names:
-        ax[2].plot(samples, [h[t] for h in history], label=t)
-    ax[2].set(xlabel="samples (M)", title="reward terms")
-    ax[2].legend()
-    fig.tight_layout()
-    path = Path(str(out.with_suffix("")) + ".curves.png")
-    with replacing(path) as tmp:
-        fig.savefig(tmp, dpi=80)
-    plt.close(fig)

@@ -21,12 +21,19 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from tqdm import tqdm
 
+from ego_pose_ros import recording as rec
 from ego_pose_ros.atomic import save_arrays_atomic
 from ego_pose_ros.dataset.reader import TakeData, read_take, take_paths
 from ego_pose_ros.geometry import heading, object_yaw
 from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.kinematic.flow import cached_flow
+from ego_pose_ros.kinematic.infer import (DEFAULT_CHECKPOINT, KinematicEstimator, check_anchor,
+                                          take_targets)
+from ego_pose_ros.scene.markers import marker_tracks
 
 FPS = 30.0
 TARGETS = ("kinematic", "truth")  # what a policy tracks: the regressor's poses, or the truth
@@ -55,7 +62,7 @@ class TakeReference:
 
     def true_object_tracks(self) -> dict[str, np.ndarray]:
         """name -> (T, 4) each object's true position and yaw per frame, in the form of the
-        marker estimator's tracks (dynamics/evaluate.py)."""
+        marker estimator's tracks (object_estimates)."""
         return {n: np.c_[p, object_yaw(self.object_quat[n])]
                 for n, p in self.object_position.items()}
 
@@ -138,7 +145,6 @@ def ground_truth_arrays(model: mujoco.MjModel, layout: JointLayout, qpos: np.nda
 
 def build_reference(take: TakeData, model: mujoco.MjModel, layout: JointLayout, estimator,
                     flows: np.ndarray, anchor: str = "vio") -> TakeReference:
-    from ego_pose_ros.kinematic.infer import take_targets
 
     kin_qpos, states, phi = take_targets(estimator, flows, take.qpos[0], take.vio_position,
                                          take.vio_quat_wxyz, anchor)
@@ -162,11 +168,6 @@ def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Pa
     """The cached reference of every take of a split ("train", "test" or None for all, of the
     manifest's ``split_key``), computed where missing, its kinematic targets anchored as
     ``anchor`` says (kinematic/infer.py)."""
-    from tqdm import tqdm
-
-    from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.kinematic.flow import cached_flow
-    from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT, KinematicEstimator, check_anchor
 
     data_dir = Path(data_dir)
     kinematic = Path(kinematic or DEFAULT_CHECKPOINT)
@@ -186,4 +187,23 @@ def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Pa
             flows = cached_flow(path, data_dir / "cache" / "flow")
             build_reference(take, model, layout, estimator, flows, anchor).save(target)
         out.append(target)
+    return out
+
+
+# raised when what marker_tracks computes changes, so that a cache of an earlier one is not
+# read: 2, objects on the floor (scene/markers.py, ObjectTracker)
+OBJECT_TRACKS_VERSION = 2
+
+
+def object_estimates(path: Path, layout: JointLayout, cache_dir: Path) -> dict[str, np.ndarray]:
+    """:func:`marker_tracks` of a take, kept in ``cache_dir``."""
+    target = cache_dir / f"{path.name}.objects-v{OBJECT_TRACKS_VERSION}.npz"
+    if target.is_file():
+        with np.load(target) as z:
+            return {k: z[k] for k in z.files}
+    take = read_take(path, layout, images=False)
+    K = np.asarray(take.camera["K"], float).reshape(3, 3)
+    out = marker_tracks(take.info.get("objects", []), (im for _, im in rec.iter_images(path)), K,
+                        take.vio_position, take.vio_quat_wxyz)
+    save_arrays_atomic(target, out)
     return out

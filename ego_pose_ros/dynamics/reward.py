@@ -25,6 +25,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 TERMS = ("r_p", "r_e", "r_rv", "r_rq", "r_rp")
+# test-time fine-tuning's terms (dynamics/finetune.py: the reward against VIO, no ground truth)
+FT_TERMS = ("r_hp", "r_hq", "r_hv", "r_p_kin", "r_a")
+HEAD_TERMS = ("r_hp", "r_hq", "r_hv")
 
 # The scales of every term, training's and fine-tuning's (dynamics/finetune.py), defined here
 # only: exp(-K |error|^2).
@@ -101,3 +104,31 @@ def reward_terms(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang, ang_
 def total(terms: dict, weights: RewardWeights):
     """The weighted sum of the terms: of floats, or of arrays term by term."""
     return sum(getattr(weights, k) * terms[k] for k in TERMS)
+
+
+def finetune_terms(head_pos, head_quat_wxyz, head_vel, local_quat, vio_pos, vio_quat_wxyz,
+                   vio_vel, kin_local_quat, mean=None, prior=None) -> dict[str, float]:
+    """Fine-tuning's terms of one control step (dynamics/finetune.py's docstring): the
+    simulated head camera's position, orientation and velocity (camera frame) against VIO's,
+    the body rotations against the kinematic pose's (``local_quat``: x y z w), and the
+    policy's mean action against the pretrained one's (r_a is 1 where either is None)."""
+    r_a = 1.0 if mean is None or prior is None else float(
+        np.exp(-K_ACTION * np.sum((np.asarray(mean) - np.asarray(prior)) ** 2)))
+    return {
+        "r_hp": float(np.exp(-K_HEAD_POSITION * _squared_norm(vio_pos, head_pos, 1))),
+        "r_hq": float(np.exp(-K_HEAD_ORIENTATION * float(rotation_angle(
+            np.asarray(vio_quat_wxyz)[_XYZW], np.asarray(head_quat_wxyz)[_XYZW])) ** 2)),
+        "r_hv": float(np.exp(-K_HEAD_VELOCITY * _squared_norm(vio_vel, head_vel, 1))),
+        "r_p_kin": float(np.exp(-K_POSE * np.sum(rotation_angle(local_quat,
+                                                                 kin_local_quat) ** 2))),
+        "r_a": r_a,
+    }
+
+
+def finetune_total(terms: dict, weights: dict[str, float], lam: float | None) -> float:
+    """The fine-tuning reward: the weighted head terms, plus r_p' weighted by lambda_t and
+    r_a by 1 - lambda_t (``lam`` None: both by 1, the ablation without lambda_t)."""
+    r = sum(weights[k] * terms[k] for k in HEAD_TERMS)
+    r += weights["r_p_kin"] * terms["r_p_kin"] * (1.0 if lam is None else lam)
+    r += weights["r_a"] * terms["r_a"] * (1.0 if lam is None else 1.0 - lam)
+    return float(r)

@@ -15,22 +15,24 @@ import threading
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from ego_pose_ros.cluster import LOCAL, ActorGroup  # Ray itself only for a run given --ray
 from ego_pose_ros.dynamics import policy as pol
-from ego_pose_ros.dynamics.env import EgoPoseEnv, EgoPoseVectorEnv, EnvConfig
+from ego_pose_ros.dynamics.config import EnvConfig
+from ego_pose_ros.dynamics.env import EgoPoseEnv, EgoPoseVectorEnv
 from ego_pose_ros.dynamics.reference import TakeReference
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
 
 
 def imitation_env(ref_paths: list[str], variant: str, env_cfg: dict,
                   targets: str = "kinematic") -> EgoPoseEnv:
     """The training environment over the given take references (built in each worker),
     tracking their kinematic targets or (``targets="truth"``) their ground truth."""
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
-
     layout = JointLayout.from_model(load_model())
     refs = [TakeReference.load(Path(p)) for p in ref_paths]
     if targets == "truth":
@@ -42,8 +44,6 @@ def vectorised(env, num_envs: int):
     """``num_envs`` copies of the environment stepped in one batch: the training
     environment's EgoPoseVectorEnv, an environment's own ``vectorised`` (fine-tuning's), or
     any other alone, through gymnasium's SyncVectorEnv."""
-    import gymnasium as gym
-
     if isinstance(env, EgoPoseEnv):
         return EgoPoseVectorEnv(env, num_envs)
     if hasattr(env, "vectorised"):  # fine-tuning's copies of one take
@@ -86,8 +86,6 @@ class RolloutWorker:
     samples from the same seed."""
 
     def __init__(self, make_env, seed: int, envs_per_worker: int = 1, own_process: bool = True):
-        from threadpoolctl import threadpool_limits
-
         if own_process:
             # one thread each for torch and numpy's BLAS: the workers already fill the cores,
             # and the batched policy products on BLAS threads beside another worker halved the

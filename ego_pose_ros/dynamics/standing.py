@@ -18,8 +18,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ego_pose_ros.dataset.poses import stand_pose
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import cmu_dir
+from ego_pose_ros.motion.retarget import load_motion
 
 FALL_TILT_DEG = 30.0  # a stance this far from upright counts as fallen
 FPS = 30.0
@@ -93,10 +96,6 @@ def physics_check(model: mujoco.MjModel) -> dict:
     --json`): ``stands_s``
     for two neutral poses, the T-pose and the shipped walks' mean posture (straight legs), and
     ``gt_walk_falls``, falls of PD tracking of every shipped walk's own poses."""
-    from ego_pose_ros.dataset.poses import stand_pose  # the data set's code: only here
-    from ego_pose_ros.humanoid.model import cmu_dir
-    from ego_pose_ros.motion.retarget import load_motion
-
     layout = JointLayout.from_model(model)
     motions = []
     for path in sorted(cmu_dir().glob("*.bvh")):

@@ -1,1 +1,2 @@
-"""Metrics over takes and per action, and videos."""
+"""Evaluation (layer 9, above everything it scores): metrics, `ego_pose evaluate-kinematic`,
+`evaluate-policy` and `evaluate`, the tables, `ego_pose run` and `bench`, videos."""

@@ -26,22 +26,39 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import gymnasium
 import mujoco
 import numpy as np
 
+from ego_pose_ros.dataset.reader import read_take
+from ego_pose_ros.dynamics.config import EnvConfig
+from ego_pose_ros.dynamics.loop import objects_at
+from ego_pose_ros.dynamics.policy import PolicyRunner
+from ego_pose_ros.dynamics.ppo import PPOConfig
+from ego_pose_ros.dynamics.reference import reference_paths
+from ego_pose_ros.dynamics.sim import SceneSim
+from ego_pose_ros.dynamics.tracking import PDTracker
+from ego_pose_ros.dynamics.train import train_policy
+from ego_pose_ros.evaluation.run import default_bag, run, shipped
+from ego_pose_ros.geometry import object_yaw
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.kinematic.flow import FlowExtractor
+from ego_pose_ros.kinematic.infer import KinematicEstimator
+from ego_pose_ros.kinematic.train import TrainConfig, train
+from ego_pose_ros.ros.bench import conversion_times_ms
+from ego_pose_ros.scene.assemble import build_scene
+from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator
+from ego_pose_ros.scene.objects import SceneObject
 
 
 def samples_dir() -> Path:
     """The shipped sample takes (in this checkout, or installed under share/)."""
-    from ego_pose_ros.evaluation.run import default_bag
-
     return default_bag().parent
 
 
 def shipped_config(name: str) -> Path:
     """A parameter file of config/ (in this checkout, or installed under share/)."""
-    from ego_pose_ros.evaluation.run import shipped
-
     path = shipped(Path("config") / name)
     if path is None or not path.is_file():
         raise FileNotFoundError(f"no config/{name} in the checkout or the install")
@@ -83,14 +100,6 @@ def physics(steps: int = 5000) -> dict:
     """Our humanoid in the sit sample's scene (chair, room), with zero control as gymnasium's
     model (both fall into contact), and holding its first pose with its PD servos; beside
     gymnasium's Humanoid-v5 model."""
-    import gymnasium
-
-    from ego_pose_ros.dataset.reader import read_take
-    from ego_pose_ros.dynamics.env import EnvConfig
-    from ego_pose_ros.dynamics.sim import SceneSim
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.scene.objects import SceneObject
 
     layout = JointLayout.from_model(load_model())
     take = read_take(samples_dir() / "take_0000", layout, images=False)
@@ -129,12 +138,6 @@ def pd_control_step(frames: int | None = None) -> dict:
     objects): the Python PD law applied every substep vs MuJoCo's position servos (the same
     law, tests/test_pd_equivalence.py), at 450 Hz x 15 substeps and 150 Hz x 5 (what the
     policy uses): what those two changes bought."""
-    from ego_pose_ros.dataset.reader import read_take
-    from ego_pose_ros.dynamics.tracking import PDTracker
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.scene.assemble import build_scene
-
     layout = JointLayout.from_model(load_model())
     take = read_take(samples_dir() / "take_0000", layout, images=False)
     T = min(frames or take.num_frames, take.num_frames)
@@ -157,18 +160,6 @@ def pd_control_step(frames: int | None = None) -> dict:
 
 def stages(policy: str | None = None) -> dict:
     """Each stage per frame over the sit sample's frames."""
-    from ego_pose_ros.dataset.reader import read_take
-    from ego_pose_ros.dynamics.loop import objects_at
-    from ego_pose_ros.dynamics.policy import PolicyRunner
-    from ego_pose_ros.geometry import object_yaw
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.kinematic.flow import FlowExtractor
-    from ego_pose_ros.kinematic.infer import KinematicEstimator
-    from ego_pose_ros.ros.bench import conversion_times_ms
-    from ego_pose_ros.scene.markers import MarkerModel, MarkerPoseEstimator
-    from ego_pose_ros.scene.objects import SceneObject
-
     layout = JointLayout.from_model(load_model())
     take = read_take(samples_dir() / "take_0000", layout, images=True)
     T = take.num_frames
@@ -226,8 +217,6 @@ def _cpu_per_frame(run: dict) -> dict:
 def graph(tmp: Path, fast_runs: int = 3) -> dict:
     """The real-time factor is the median of ``fast_runs`` paced runs (one run varies by
     +-15% on a 2-core machine); the frames are those of the slowest run."""
-    from ego_pose_ros.evaluation.run import run
-
     fasts = [run(samples_dir() / "take_0000", tmp / f"fast{k}", rate=0.0, render=False)
              for k in range(fast_runs)]
     factors = [f.get("realtime_factor") or 0.0 for f in fasts]
@@ -248,10 +237,6 @@ def training(tmp: Path, iterations: int = 4, samples_per_iter: int | None = None
     """PPO and regressor training rates; ``samples_per_iter``: instead of the shipped
     config's (the tests' smaller iterations); ``data``: a copy of the samples to train on
     whose caches may already be filled (default: a new copy in ``tmp``)."""
-    from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
-    from ego_pose_ros.dynamics.reference import reference_paths
-    from ego_pose_ros.kinematic.train import TrainConfig, train
-
     if data is None:
         data = tmp / "samples"
         shutil.copytree(samples_dir(), data)

@@ -1,6 +1,6 @@
 """`ego_pose evaluate`: PoseReg, EgoPose, ours and ours fine-tuned on a split, in one harness.
 
-Every method runs a take as it would online (dynamics/evaluate.py): the shipped regressor's
+Every method runs a take as it would online (evaluation/evaluate_policy.py): the shipped regressor's
 kinematic pose from the take's flow, the objects placed from the marker estimator's tracks
 (dynamics/objects.py),
 falls reset to the kinematic pose. PoseReg is that kinematic pose itself; EgoPose and ours
@@ -33,32 +33,28 @@ from pathlib import Path
 import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic, write_text_atomic
+from ego_pose_ros.cluster import actor_map
 from ego_pose_ros.dataset.reader import load_manifest, read_take, take_paths
 from ego_pose_ros.dataset.takes import INTERACTIONS, REPORT_ORDER
 from ego_pose_ros.dynamics import finetune as ft
-from ego_pose_ros.dynamics.evaluate import object_estimates
+from ego_pose_ros.dynamics import policy as pol
+from ego_pose_ros.dynamics import targets
 from ego_pose_ros.dynamics.failsafe import OFF
 from ego_pose_ros.dynamics.loop import run_take
 from ego_pose_ros.dynamics.policy import OURS_CHECKPOINT, PolicyRunner
-from ego_pose_ros.dynamics.reference import TakeReference, reference_paths
+from ego_pose_ros.dynamics.reference import TakeReference, object_estimates, reference_paths
+from ego_pose_ros.dynamics.run_state import plain_values
 from ego_pose_ros.evaluation.bench import machine
-from ego_pose_ros.evaluation.rows import (EXTRA_KEYS, MAIN_KEYS, ROW_KEYS, aggregate_rows,
-                                          method_row)
+from ego_pose_ros.evaluation.rows import ABLATION_ROWS, METHODS, aggregate_rows, method_row
+from ego_pose_ros.evaluation.strips import write_comparison
+from ego_pose_ros.evaluation.tables import format_results
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.kinematic import checkpoint as kin_ckpt
+from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT as KINEMATIC
 from ego_pose_ros.scene.objects import SceneObject
 
 EGOPOSE_CHECKPOINT = OURS_CHECKPOINT.with_name("policy_egopose.pt")
-# ground_truth: PD tracking of the true poses (what a body with no balance of its own does
-# with a performable truth; every other row reads against it); poseReg: the seed's PoseReg,
-# its root integrated from frame 0; poseReg_vio: the same poses placed on VIO every frame
-# (the strongest kinematic estimate here, and the targets the policies follow)
-# ours_rfc: ours with residual root forces, where a checkpoint is given (``rfc``);
-# ground_truth_policy: an imitation policy (trained on true targets) tracking the truth among
-# the true objects, where one is given (``imitation``): what a controller with balance does
-# with the same truth
-METHODS = ("ground_truth", "ground_truth_policy", "poseReg", "poseReg_vio", "egopose", "ours",
-           "ours_rfc", "ours_finetuned")
 ACTIONS = REPORT_ORDER
 # name -> (fine-tuning reward terms, adaptive lambda); None: not fine-tuned
 FINETUNE_VARIANTS = {
@@ -68,13 +64,6 @@ FINETUNE_VARIANTS = {
     "head_both": (ft.FT_TERMS, False),
     "full_lambda": (ft.FT_TERMS, True),
 }
-ABLATION_ROWS = (("pd_target", "absolute PD target (EgoPose), no fine-tuning"),
-                 ("residual", "residual on the kinematic pose (ours), no fine-tuning"),
-                 ("head_only", "fine-tuned: head terms only"),
-                 ("head_kin", "fine-tuned: head + kinematic regulariser"),
-                 ("head_action", "fine-tuned: head + action regulariser"),
-                 ("head_both", "fine-tuned: head + both regularisers"),
-                 ("full_lambda", "fine-tuned: full reward with lambda_t (ours fine-tuned)"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,7 +116,7 @@ class Harness:
         self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
             self.runners["ours"].env_config, failsafe=OFF))
 
-    def finetuned(self, path: Path, variant: str, target: ft.RecordingTarget) -> Path:
+    def finetuned(self, path: Path, variant: str, target: targets.RecordingTarget) -> Path:
         """The fine-tuned checkpoint of a take (made once, then reused), tuned on ``target``:
         the arrays the take is scored on."""
         ckpt = self.out / "finetuned" / path.name / f"{variant}.pt"
@@ -195,7 +184,7 @@ class Harness:
         ablation = {}
         if self.config.finetune_enabled:
             # tuned on the arrays it is scored on (the loop's targets, sensors only)
-            target = ft.target_from_reference(
+            target = targets.target_from_reference(
                 self.model, self.layout, ref, estimates,
                 read_take(path, self.layout, images=False).vio_linear_velocity, seed.kin_qpos)
             for variant in dict.fromkeys(("full_lambda", *variants)):
@@ -212,8 +201,6 @@ class Harness:
 
     def media(self, path: Path, ref_path: Path) -> tuple[Path, Path]:
         """The take's side-by-side video and strip: the ground truth and every method."""
-        from ego_pose_ros.evaluation.strips import write_comparison
-
         ref = TakeReference.load(ref_path)
         poses = self.out / "takes" / f"{path.name}.qpos.npz"
         folder = self.out / "media"
@@ -240,24 +227,9 @@ def _take_job(harness: Harness, job: tuple) -> dict:
     return harness.take(*job)
 
 
-def evaluate_benchmark(data_dir: str | Path, out: str | Path,
-                       config: BenchmarkConfig = BenchmarkConfig(),
-                       policy: str | Path | None = None, egopose: str | Path | None = None,
-                       kinematic: str | Path | None = None, command: str = "",
-                       log=print, cross_subject: str | Path | None = None,
-                       rfc: str | Path | None = None,
-                       imitation: str | Path | None = None, ray: str | None = None,
-                       ray_workers: int | None = None) -> dict:
-    """``cross_subject``: the results.json of a cross-subject run (``split_key``
-    "cross_subject_split", its own models), shown as this run's cross-subject table;
-    ``rfc``: an ours_rfc checkpoint, run as one more method; ``imitation``: a policy trained
-    on true targets, run on the truth (the ground_truth_policy row); ``ray``: the takes on
-    ``ray_workers`` Ray actors (ego_pose_ros/cluster.py), each with its own harness, on this
-    machine ("local") or a cluster (its address), the same per-take files and numbers."""
-    data_dir, out = Path(data_dir), Path(out)
-    cross_run = _cross_subject_run(cross_subject) if cross_subject else None
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.monotonic()
+def _selected_takes(data_dir: Path, config: BenchmarkConfig) -> tuple[list[Path], dict]:
+    """The takes of the split (of the actions asked for, at most ``takes``) and the
+    manifest's entry of every take by name; ValueError naming what is missing."""
     sel = None if config.split == "all" else config.split
     paths = take_paths(data_dir, sel, config.split_key)
     manifest = {t["path"]: t for t in load_manifest(data_dir)["takes"]}
@@ -271,14 +243,13 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     if not paths:
         raise ValueError(f"{data_dir}: no takes in split {config.split!r}"
                          + (f" of the actions {config.actions}" if config.actions else ""))
-    refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key)
-    seed_refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key,
-                                anchor="none")
-    by_name = {Path(r).name.split(".")[0]: r for r in refs}
-    seed_by_name = {Path(r).name.split(".")[0]: r for r in seed_refs}
-    refs = [by_name[p.name] for p in paths]
-    harness_args = (data_dir, out, config, policy, egopose, kinematic, log, rfc, imitation)
-    harness = Harness(*harness_args)
+    return paths, manifest
+
+
+def _take_jobs(paths: list[Path], refs: list, seed_by_name: dict, manifest: dict,
+               config: BenchmarkConfig, log) -> tuple[list[tuple], set[str]]:
+    """One job per take (the first ``ablation_takes`` of each interaction with the
+    fine-tuning ablation), and the first take of each action."""
     per_action_seen: dict[str, int] = {}
     first_of_action: set[str] = set()
     jobs = []
@@ -293,26 +264,11 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
         log(f"[{k + 1}/{len(paths)}] {path.name} ({action})"
             + (" with the fine-tuning ablation" if variants else ""))
         jobs.append((path, ref_path, variants, seed_by_name[path.name]))
-    if ray is None:
-        done = (harness.take(*job) for job in jobs)
-    else:
-        from ego_pose_ros.cluster import actor_map
+    return jobs, first_of_action
 
-        # an actor holds the CPUs its fine-tunings' rollout workers use
-        cpus = max(1, config.finetune.workers) if config.finetune_enabled else 1
-        done = actor_map(Harness, harness_args[:6] + (_quiet,) + harness_args[7:], _take_job,
-                         jobs, ray_workers, ray, cpus=cpus)
-    entries = []
-    for (path, *_), entry in zip(jobs, done):
-        entry["cross_subject_split"] = manifest[path.name].get("cross_subject_split")
-        entry["subject"] = manifest[path.name].get("subject")
-        entries.append(entry)
-    media = []
-    if config.media:
-        for path, ref_path in zip(paths, refs):
-            if any(e["id"] == path.name and e["ablation"] for e in entries) or (
-                    not config.finetune_enabled and path.name in first_of_action):
-                media += [str(p.relative_to(out)) for p in harness.media(path, ref_path)]
+
+def _tables(entries: list[dict], config: BenchmarkConfig, cross_run: dict | None) -> dict:
+    """Every method's rows per action, the cross-subject block and the ablation."""
     methods = [m for m in METHODS if all(m in e for e in entries)]
     result = {m: aggregate_rows([(e["action"], e[m]) for e in entries]) for m in methods}
     held_out = [e for e in entries if e["cross_subject_split"] == "test"]
@@ -331,17 +287,68 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
             get = sources.get(name, lambda e, n=name: e["ablation"][n])
             ablation[name] = aggregate_rows([(e["action"], get(e)) for e in ablated])
     result["ablation"] = ablation
+    return result
+
+
+def evaluate_benchmark(data_dir: str | Path, out: str | Path,
+                       config: BenchmarkConfig = BenchmarkConfig(),
+                       policy: str | Path | None = None, egopose: str | Path | None = None,
+                       kinematic: str | Path | None = None, command: str = "",
+                       log=print, cross_subject: str | Path | None = None,
+                       rfc: str | Path | None = None,
+                       imitation: str | Path | None = None, ray: str | None = None,
+                       ray_workers: int | None = None) -> dict:
+    """``cross_subject``: the results.json of a cross-subject run (``split_key``
+    "cross_subject_split", its own models), shown as this run's cross-subject table;
+    ``rfc``: an ours_rfc checkpoint, run as one more method; ``imitation``: a policy trained
+    on true targets, run on the truth (the ground_truth_policy row); ``ray``: the takes on
+    ``ray_workers`` Ray actors (ego_pose_ros/cluster.py), each with its own harness, on this
+    machine ("local") or a cluster (its address), the same per-take files and numbers."""
+    data_dir, out = Path(data_dir), Path(out)
+    cross_run = _cross_subject_run(cross_subject) if cross_subject else None
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.monotonic()
+    paths, manifest = _selected_takes(data_dir, config)
+    sel = None if config.split == "all" else config.split
+    refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key)
+    seed_refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key,
+                                anchor="none")
+    by_name = {Path(r).name.split(".")[0]: r for r in refs}
+    seed_by_name = {Path(r).name.split(".")[0]: r for r in seed_refs}
+    refs = [by_name[p.name] for p in paths]
+    harness_args = (data_dir, out, config, policy, egopose, kinematic, log, rfc, imitation)
+    harness = Harness(*harness_args)
+    jobs, first_of_action = _take_jobs(paths, refs, seed_by_name, manifest, config, log)
+    if ray is None:
+        done = (harness.take(*job) for job in jobs)
+    else:
+        # an actor holds the CPUs its fine-tunings' rollout workers use
+        cpus = max(1, config.finetune.ppo.workers) if config.finetune_enabled else 1
+        done = actor_map(Harness, harness_args[:6] + (_quiet,) + harness_args[7:], _take_job,
+                         jobs, ray_workers, ray, cpus=cpus)
+    entries = []
+    for (path, *_), entry in zip(jobs, done):
+        entry["cross_subject_split"] = manifest[path.name].get("cross_subject_split")
+        entry["subject"] = manifest[path.name].get("subject")
+        entries.append(entry)
+    media = []
+    if config.media:
+        for path, ref_path in zip(paths, refs):
+            if any(e["id"] == path.name and e["ablation"] for e in entries) or (
+                    not config.finetune_enabled and path.name in first_of_action):
+                media += [str(p.relative_to(out)) for p in harness.media(path, ref_path)]
+    result = _tables(entries, config, cross_run)
     result["meta"] = {
         "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "data": str(data_dir), "split": config.split, "split_key": config.split_key,
         "takes": len(entries),
         "actions": list(config.actions) if config.actions else None,
-        "ablation_takes": [e["id"] for e in ablated],
-        "cross_subject_takes": [e["id"] for e in held_out], "media": media,
+        "ablation_takes": [e["id"] for e in entries if e["ablation"]],
+        "cross_subject_takes": [e["id"] for e in entries if e["cross_subject_split"] == "test"],
+        "media": media,
         "cross_subject_run": cross_run["meta"] | {"results": str(cross_subject)}
         if cross_run is not None else None,
-        "finetune": {k: list(v) if isinstance(v, tuple) else v
-                     for k, v in dataclasses.asdict(config.finetune).items()}
+        "finetune": plain_values(dataclasses.asdict(config.finetune))
         if config.finetune_enabled else None,
         "policy": str(harness.policy), "egopose": str(harness.egopose),
         "rfc": str(harness.rfc) if harness.rfc else None,
@@ -358,10 +365,6 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
 def trained_on(policy: Path, egopose: Path, kinematic: str | Path | None) -> dict:
     """The manifest split each model's training set came from, read from its checkpoint
     (checkpoints from before the split was recorded were trained on ``split``)."""
-    from ego_pose_ros.dynamics import policy as pol
-    from ego_pose_ros.kinematic import checkpoint as kin_ckpt
-    from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT as KINEMATIC
-
     out = {name: pol.load(path).get("config", {}).get("split_key", "split")
            for name, path in (("ours", policy), ("egopose", egopose))}
     data = kin_ckpt.load(Path(kinematic or KINEMATIC)).get("data", {})
@@ -380,181 +383,3 @@ def _cross_subject_run(path: str | Path) -> dict:
         raise ValueError(f"{path}: expected the results.json of an `ego_pose evaluate "
                          f"--split-key cross_subject_split` run, found split_key {key!r}")
     return run
-
-
-# ----------------------------------------------------------------------------- tables
-
-def _fmt(v) -> str:
-    return "-" if v is None else f"{v:.3f}"
-
-
-def _main_table(block: dict, actions: list[str]) -> list[str]:
-    head = "| method | " + " | ".join(f"{a} {k}" for a in actions for k in MAIN_KEYS) + " |"
-    lines = [head, "|" + " --- |" * (1 + len(actions) * len(MAIN_KEYS))]
-    for m, rows in block.items():
-        lines.append(f"| {m} | " + " | ".join(_fmt(rows.get(a, {}).get(k)) for a in actions
-                                               for k in MAIN_KEYS) + " |")
-    return lines
-
-
-def _extra_table(block: dict, actions: list[str]) -> list[str]:
-    lines = ["| method | action | takes | " + " | ".join(EXTRA_KEYS) + " |",
-             "|" + " --- |" * (3 + len(EXTRA_KEYS))]
-    for m, rows in block.items():
-        for a in actions:
-            if a in rows:
-                r = rows[a]
-                lines.append(f"| {m} | {a} | {r['takes']} | "
-                             + " | ".join(_fmt(r[k]) for k in EXTRA_KEYS) + " |")
-    return lines
-
-
-def checks(result: dict) -> list[str]:
-    """What the tables are expected to show, each judged from the numbers: for ours, and for
-    ours_rfc where it ran."""
-    out = _checks(result, "ours")
-    if "ours_rfc" in result:
-        out += _checks({k: v for k, v in result.items() if k != "ours_finetuned"}, "ours_rfc")
-    return out
-
-
-def _checks(result: dict, name: str) -> list[str]:
-    out = []
-    ours, others = result.get(name), [m for m in ("poseReg", "egopose") if m in result]
-    if not ours:
-        return out
-    actions = [a for a in INTERACTIONS if a in ours]
-    for k in ("E_root", "E_vel", "A_accel"):
-        bad = [f"{a} ({name} {ours[a][k]:.3f}, {m} {result[m][a][k]:.3f})" for a in actions
-               for m in others if ours[a][k] >= result[m][a][k]]
-        out.append(f"- {name} below PoseReg and EgoPose on {k} for every action: "
-                   + ("yes" if not bad else "no: " + "; ".join(bad)))
-    if "poseReg" in result:
-        bad = [f"{a} ({ours[a]['E_joint']:.3f} vs {result['poseReg'][a]['E_joint']:.3f})"
-               for a in actions if ours[a]["E_joint"] > 1.1 * result["poseReg"][a]["E_joint"]]
-        out.append(f"- {name} within 10% of PoseReg on E_joint: "
-                   + ("yes" if not bad else "no: " + "; ".join(bad)))
-    if "poseReg_vio" in result:
-        vio = result["poseReg_vio"]
-        bad = [f"{a} ({ours[a]['E_root']:.3f} vs {vio[a]['E_root']:.3f})"
-               for a in actions if ours[a]["E_root"] > 1.1 * vio[a]["E_root"]]
-        out.append(f"- {name} within 10% of PoseReg placed on VIO on E_root: "
-                   + ("yes" if not bad else "no: " + "; ".join(bad)))
-        for k in ("foot_skate_mm", "penetration_mm"):
-            bad = [f"{a} ({ours[a][k]:.2f} vs {vio[a][k]:.2f})" for a in actions
-                   if ours[a][k] is not None and vio[a][k] is not None
-                   and ours[a][k] >= vio[a][k]]
-            out.append(f"- {name} below PoseReg placed on VIO on {k}: "
-                       + ("yes" if not bad else "no: " + "; ".join(bad)))
-    if "ours_finetuned" in result:
-        f = result["ours_finetuned"]
-        bad = [f"{a} ({f[a]['E_root']:.3f} vs {ours[a]['E_root']:.3f})"
-               for a in [*actions, "overall"] if f[a]["E_root"] >= ours[a]["E_root"]]
-        out.append("- fine-tuning lowers E_root: " + ("yes" if not bad else "no: "
-                                                        + "; ".join(bad)))
-    s = [ours[a]["success"] for a in actions if ours[a]["success"] is not None]
-    if s:
-        rate = float(np.mean([ours[a]["success"] for a in actions
-                              if ours[a]["success"] is not None]))
-        out.append(f"- interaction success of {name} at least 90%: "
-                   f"{'yes' if min(s) >= 0.9 else 'no'} (per action "
-                   + ", ".join(f"{a} {_fmt(ours[a]['success'])}" for a in actions)
-                   + f"; mean {rate:.2f})")
-    return out
-
-
-def _seen_text(trained: dict | None) -> str:
-    """Whether the models behind a cross-subject table saw its subjects, from their
-    checkpoints (``models_trained_on``)."""
-    seen = {m: k for m, k in (trained or {}).items() if k != "cross_subject_split"}
-    if trained and not seen:
-        return ("Each model was trained on the `cross_subject_split` train set (its checkpoint "
-                "says so) and never saw these subjects.")
-    return ("NOT a cross-subject result: the models were trained on a split whose train set "
-            "holds other takes of these subjects (" + ", ".join(
-                f"{m} on `{k}`" for m, k in sorted(seen.items())) + "); these takes are "
-            "unseen, their subjects are not.")
-
-
-def format_results(result: dict) -> str:
-    meta = result["meta"]
-    methods = [m for m in METHODS if m in result]
-    single = {m: result[m] for m in methods}
-    actions = [a for a in (*ACTIONS, "overall") if a in result[methods[0]]]
-    lines = ["# Benchmark results", "",
-             f"Generated by `{meta['command'] or 'ego_pose evaluate'}` on {meta['date']} "
-             f"({meta['machine']}; {meta['wall_s']} s). Do not edit: rerun the command.", "",
-             f"Data: `{meta['data']}`, split `{meta['split']}`, {meta['takes']} takes. "
-             "Units: E_root (Frobenius norm of the root transform error), E_joint (rad), "
-             "E_vel (rad/s), A_accel (rad/s^2, mean over elements), E_mpjpe (mm), foot "
-             "skating (mm/frame in contact), penetration (mm below the floor), success "
-             "(fraction of takes), fall_resets (physical falls per take: head under 0.6 m or "
-             "pelvis under 0.3 m), failsafe_resets (resets per take by the fail-safe: root "
-             "tilt against the VIO-placed kinematic pose, head camera against VIO), force_N "
-             "and torque_Nm (the mean residual force and torque on the root per frame, "
-             "ours_rfc's external help; zero for the others). Rows: "
-             "ground_truth is PD tracking of the true poses (no policy, no fail-safe: its "
-             "fall_resets say how performable the truth is), ground_truth_policy an imitation "
-             "policy (trained on true targets) tracking the truth under its fail-safe, "
-             "poseReg the seed's "
-             "PoseReg (root integrated from the first frame), poseReg_vio the same poses "
-             "placed on the VIO camera every frame (the targets the policies follow).", "",
-             "## Held-out subjects (cross_subject_split)"
-             if meta.get("split_key") == "cross_subject_split" else "## Single-subject", "",
-             *_main_table(single, actions), ""]
-    cross = result.get("cross_subject") or {}
-    lines += ["## Cross-subject", ""]
-    run = meta.get("cross_subject_run")
-    if cross and run:
-        c_methods = [m for m in METHODS if m in cross]
-        c_actions = [a for a in (*ACTIONS, "overall") if a in cross[c_methods[0]]]
-        lines += [f"From `{run['command'] or 'ego_pose evaluate'}` ({run['date']}, "
-                  f"{run['takes']} takes of the held-out subjects; its results: "
-                  f"`{run['results']}`), with the regressor "
-                  f"`{run.get('kinematic') or 'shipped'}`, ours `{run['policy']}` and EgoPose "
-                  f"`{run['egopose']}`. " + _seen_text(run.get("models_trained_on")), "",
-                  *_main_table(cross, c_actions), ""]
-    elif cross and meta.get("split_key") == "cross_subject_split":
-        lines += ["This run's takes are those of the held-out subjects (`cross_subject_split`), "
-                  "so the tables above are its cross-subject tables. "
-                  + _seen_text(meta.get("models_trained_on")), ""]
-    elif cross:
-        c_actions = [a for a in (*ACTIONS, "overall") if a in cross[methods[0]]]
-        lines += [f"Takes of the held-out subjects ({len(meta['cross_subject_takes'])}: "
-                  f"{', '.join(meta['cross_subject_takes'])}), with this run's models. "
-                  + _seen_text(meta.get("models_trained_on")), "",
-                  *_main_table(cross, c_actions), ""]
-    else:
-        lines += ["No take of a held-out subject in this selection.", ""]
-    lines += ["## Ablation", ""]
-    if result.get("ablation"):
-        ab = result["ablation"]
-        a_actions = [a for a in (*INTERACTIONS, "overall") if a in ab["residual"]]
-        lines += [f"On {', '.join(meta['ablation_takes'])}.", "",
-                  "| variant | " + " | ".join(f"{a} {k}" for a in a_actions
-                                             for k in ("E_root", "E_joint", "success")) + " |",
-                  "|" + " --- |" * (1 + 3 * len(a_actions))]
-        for name, label in ABLATION_ROWS:
-            rows = ab[name]
-            lines.append(f"| {label} | " + " | ".join(_fmt(rows[a][k]) for a in a_actions
-                                                      for k in ("E_root", "E_joint",
-                                                                "success")) + " |")
-        lines.append("")
-    else:
-        lines += ["Not run (no fine-tuning, or no interaction take in the selection).", ""]
-    if meta.get("media"):
-        lines += ["## Videos and strips", "",
-                  "Ground truth and each method side by side (rendered in the true scene, "
-                  "objects where they stand at the first frame):", ""]
-        for m in meta["media"]:
-            lines.append(f"![{m}]({m})" if m.endswith(".jpg") else f"- video: [{m}]({m})")
-        lines.append("")
-    lines += ["## Physical plausibility, interaction and falls", "",
-              *_extra_table(single, actions), "", "## What the tables show", "",
-              *checks(result), ""]
-    if meta.get("finetune"):
-        f = meta["finetune"]
-        lines += [f"Fine-tuning: {f['iterations']} PPO iterations or {f['max_minutes']} min per "
-                  f"run, whichever comes first, {f['workers']} workers, "
-                  f"{f['samples_per_iter']} samples per iteration, seed {f['seed']}."]
-    return "\n".join(lines) + "\n"

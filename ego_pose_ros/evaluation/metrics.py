@@ -26,7 +26,6 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ego_pose_ros.humanoid import spec
 from ego_pose_ros.humanoid.kinematics import forward_kinematics
 from ego_pose_ros.humanoid.layout import JointLayout
 

@@ -20,6 +20,23 @@ MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
 EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets",
               "failsafe_resets", "force_N", "torque_Nm")
 ROW_KEYS = MAIN_KEYS + EXTRA_KEYS
+# ground_truth: PD tracking of the true poses (what a body with no balance of its own does
+# with a performable truth; every other row reads against it); poseReg: the seed's PoseReg,
+# its root integrated from frame 0; poseReg_vio: the same poses placed on VIO every frame
+# (the strongest kinematic estimate here, and the targets the policies follow)
+# ours_rfc: ours with residual root forces, where a checkpoint is given (``rfc``);
+# ground_truth_policy: an imitation policy (trained on true targets) tracking the truth among
+# the true objects, where one is given (``imitation``): what a controller with balance does
+# with the same truth
+METHODS = ("ground_truth", "ground_truth_policy", "poseReg", "poseReg_vio", "egopose", "ours",
+           "ours_rfc", "ours_finetuned")
+ABLATION_ROWS = (("pd_target", "absolute PD target (EgoPose), no fine-tuning"),
+                 ("residual", "residual on the kinematic pose (ours), no fine-tuning"),
+                 ("head_only", "fine-tuned: head terms only"),
+                 ("head_kin", "fine-tuned: head + kinematic regulariser"),
+                 ("head_action", "fine-tuned: head + action regulariser"),
+                 ("head_both", "fine-tuned: head + both regularisers"),
+                 ("full_lambda", "fine-tuned: full reward with lambda_t (ours fine-tuned)"))
 
 
 def method_row(model, layout, qpos, ref: TakeReference, objects, boxes, falls: int = 0,

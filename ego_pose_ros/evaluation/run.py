@@ -3,9 +3,9 @@
 The nodes (camera_vio_node, kinematic_node, object_pose_node, physics_policy_node, recorder,
 bag_player) run as the executables `ros2 run` starts, each in its own process group, on a
 private ROS_DOMAIN_ID with discovery kept on localhost. The recorder writes the estimates
-(ESTIMATE_TOPICS: the head pose, the kinematic and physics poses, the objects, /diagnostics)
+(graph.ESTIMATE_TOPICS: the head pose, the kinematic and physics poses, the objects, /diagnostics)
 to OUT/estimate.mcap; with ``record_features`` also the intermediate features, the flow and the
-regressor's context (FEATURE_TOPICS), which are most of the bytes and cost the recorder two
+regressor's context (graph.FEATURE_TOPICS), which are most of the bytes and cost the recorder two
 more messages a frame. Where the recording has ground truth, the
 estimate is compared with it frame by frame (same image stamps): OUT/metrics.json and a
 table. OUT/estimate.mp4 shows the estimate (left) beside the ground truth (right) from a
@@ -15,12 +15,10 @@ error and on Ctrl-C.
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import shutil
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -28,9 +26,17 @@ from pathlib import Path
 import numpy as np
 
 from ego_pose_ros import graph as G
-from ego_pose_ros.atomic import write_text_atomic
-from ego_pose_ros.graph import ESTIMATE_TOPICS, FEATURE_TOPICS, IN_FLIGHT  # noqa: F401
 from ego_pose_ros import recording as rec
+from ego_pose_ros.atomic import write_text_atomic
+from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
+from ego_pose_ros.evaluation.video import VIDEO_SIZE, render_comparison
+from ego_pose_ros.graph import IN_FLIGHT
+from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.launcher import Graph, RunError, check_namespace, next_domain
+from ego_pose_ros.ros.foxglove_live import FoxgloveLive
+from ego_pose_ros.ros.watch import GraphWatch
+from ego_pose_ros.scene.catalog import load_catalog
 
 NODES = G.ESTIMATOR
 SAMPLE = Path("bags") / "samples" / "take_0000"
@@ -53,110 +59,10 @@ def default_bag() -> Path:
     return path
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
 
-class RunError(RuntimeError):
-    pass
-
-
-_RUNS = itertools.count()
-DOMAINS = range(60, 102)  # ROS 2 domain ids up to 101 keep clear of ephemeral ports
-
-
-def next_domain() -> int:
-    """A domain id for the next run: never the same twice in a row from one process, so
-    that a new graph never sees the last one's departed participants (DDS keeps them in
-    its discovery data for a while)."""
-    return DOMAINS[(os.getpid() + 7 * next(_RUNS)) % len(DOMAINS)]
-
-
-def executable(name: str) -> str:
-    """Where `ros2 run ego_pose_ros <name>` finds it, else the console script on PATH."""
-    lib = Path(sys.prefix) / "lib" / "ego_pose_ros" / name
-    if lib.is_file():
-        return str(lib)
-    found = shutil.which(name)
-    if not found:
-        raise RunError(f"cannot find the executable {name!r}: is the package installed?")
-    return found
-
-
-class Graph:
-    """Child processes in their own process groups, always stopped and reaped."""
-
-    def __init__(self, domain: int, log_dir: Path, namespace: str = "/"):
-        self.namespace = namespace
-        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
-                        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1",
-                        PATH=f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}")
-        self.log_dir = log_dir
-        self.procs: dict[str, subprocess.Popen] = {}
-        self.logs = {}
-
-    def cpu_seconds(self, names: list[str] | None = None) -> dict[str, float]:
-        """CPU time (user + system, s) each running child has used so far (Linux /proc)."""
-        tick = os.sysconf("SC_CLK_TCK")
-        out = {}
-        for name, proc in self.procs.items():
-            if names is not None and name not in names:
-                continue
-            try:
-                fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-            except (OSError, IndexError):
-                continue  # gone, or not Linux
-            out[name] = (int(fields[11]) + int(fields[12])) / tick
-        return out
-
-    def start(self, name: str, *params: str) -> subprocess.Popen:
-        log = open(self.log_dir / f"{name}.log", "w")
-        self.logs[name] = log
-        if self.namespace not in ("", "/"):
-            params = (*params, "-r", f"__ns:={self.namespace}")
-        args = [executable(name)] + (["--ros-args", *params] if params else [])
-        proc = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
-        self.procs[name] = proc
-        return proc
-
-    def dead(self) -> list[str]:
-        return [n for n, p in self.procs.items() if p.poll() is not None and n != "bag_player"]
-
-    def stop(self, name: str, timeout: float = 15.0) -> int:
-        proc = self.procs[name]
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-        self.logs[name].close()
-        return proc.returncode
-
-    def stop_all(self) -> dict[str, int]:
-        order = [n for n in ("bag_player", *NODES, "recorder") if n in self.procs]
-        return {n: self.stop(n) for n in order}
-
-
-def check_namespace(namespace: str | None) -> str:
-    """'/' for none; else an absolute ROS namespace ('wearer1' -> '/wearer1')."""
-    if not namespace or namespace == "/":
-        return "/"
-    ns = "/" + namespace.strip("/")
-    parts = ns[1:].split("/")
-    if not all(p and (p[0].isalpha() or p[0] == "_") and all(c.isalnum() or c == "_" for c in p)
-               for p in parts):
-        raise RunError(f"namespace must be ROS names separated by / (letters, digits, _; "
-                       f"not starting with a digit), found {namespace!r}")
-    return ns
-
 
 def _prepare(out: Path, namespace: str | None, domain: int | None):
     """OUT made and cleared of an earlier run's estimate; the checked namespace, the domain
     (default: a private one), and the graph's process group and its observer there."""
-    from ego_pose_ros.ros.watch import GraphWatch
-
     out.mkdir(parents=True, exist_ok=True)
     estimate_dir = out / "estimate"
     for stale in (estimate_dir, out / "estimate.partial"):
@@ -166,6 +72,31 @@ def _prepare(out: Path, namespace: str | None, domain: int | None):
     domain = next_domain() if domain is None else int(domain)
     return (estimate_dir, namespace, domain, Graph(domain, out, namespace),
             GraphWatch(domain, namespace))
+
+
+def _play(graph: Graph, watch: GraphWatch, play) -> dict[str, float]:
+    """Start the player, spin the observer until it exits and the last estimates are through
+    (none for 1.5 s); the CPU seconds each process spent on the playback (start-up, its
+    imports and models, not counted)."""
+    cpu_before = graph.cpu_seconds()
+    player = graph.start(play.name, *play.ros_args())
+    player_cpu = {}
+    while player.poll() is None:
+        watch.spin(0.05)
+        now = graph.cpu_seconds(["bag_player"])
+        if now and "bag_player" not in cpu_before and watch.outputs:
+            cpu_before.update(now)  # the player from its first frame, not its start-up
+        player_cpu = now or player_cpu  # until it exits
+        if graph.dead():
+            break
+    last = len(watch.outputs)
+    idle_since = time.monotonic()
+    while time.monotonic() - idle_since < 1.5:
+        watch.spin(0.1)
+        if len(watch.outputs) != last:
+            last, idle_since = len(watch.outputs), time.monotonic()
+    cpu_after = {**player_cpu, **graph.cpu_seconds()}
+    return {n: round(t - cpu_before.get(n, 0.0), 3) for n, t in cpu_after.items()}
 
 
 def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
@@ -186,8 +117,6 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     estimate_dir, namespace, domain, graph, watch = _prepare(out, namespace, domain)
     live = None
     if foxglove is not None:
-        from ego_pose_ros.ros.foxglove_live import FoxgloveLive
-
         try:
             live = FoxgloveLive(watch.node, int(foxglove))
         except Exception as exc:  # a port in use, or no foxglove-sdk: say so, stop nothing
@@ -214,27 +143,8 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         if missing:
             raise RunError(f"the graph did not come up: {missing}; dead: {graph.dead()}; "
                            f"logs in {out}")
-        cpu_before = graph.cpu_seconds()  # start-up (imports, models) is not playback
-        player = graph.start(play.name, *play.ros_args())
-        player_cpu = {}
-        while player.poll() is None:
-            watch.spin(0.05)
-            now = graph.cpu_seconds(["bag_player"])
-            if now and "bag_player" not in cpu_before and watch.outputs:
-                cpu_before.update(now)  # the player from its first frame, not its start-up
-            player_cpu = now or player_cpu  # until it exits
-            if graph.dead():
-                break
-        # let the last frames through the graph: until no estimate arrives for 1.5 s
-        last = len(watch.outputs)
-        idle_since = time.monotonic()
-        while time.monotonic() - idle_since < 1.5:
-            watch.spin(0.1)
-            if len(watch.outputs) != last:
-                last, idle_since = len(watch.outputs), time.monotonic()
+        cpu = _play(graph, watch, play)
         diagnostics = dict(watch.diagnostics)
-        cpu_after = {**player_cpu, **graph.cpu_seconds()}
-        cpu = {n: round(t - cpu_before.get(n, 0.0), 3) for n, t in cpu_after.items()}
     finally:
         codes = graph.stop_all()
         if live is not None:
@@ -276,10 +186,6 @@ def read_estimate(path: Path, layout) -> dict[int, np.ndarray]:
 
 
 def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
-    from ego_pose_ros.evaluation.metrics import aggregate, evaluate_motion
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.humanoid.model import load_model
-
     model = load_model()
     layout = JointLayout.from_model(model)
     estimate = read_estimate(out / "estimate.mcap", layout)
@@ -327,75 +233,6 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     return result
 
 
-VIDEO_SIZE = (1280, 480)  # the whole video: two panels side by side
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """'1280x480' -> (1280, 480): an even width (two panels) of at least 320, height >= 120."""
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise RunError(f"--size must be WIDTHxHEIGHT in pixels (e.g. 1280x480), found "
-                       f"{text!r}") from None
-    if w < 320 or h < 120 or w % 4:
-        raise RunError(f"--size must be at least 320x120 with a width divisible by 4 (two "
-                       f"panels of even width), found {text!r}")
-    return w, h
-
-
-def render_comparison(path: Path, bag: Path, result: dict,
-                      size: tuple[int, int] = VIDEO_SIZE) -> int:
-    """Estimate (left) beside ground truth (right), third-person camera following the truth,
-    the objects where each simulation has them; each panel labelled (what it is, the frame,
-    the time)."""
-    import mujoco
-
-    from ego_pose_ros.evaluation.video import label_panel, write_video
-    from ego_pose_ros.humanoid.layout import JointLayout
-    from ego_pose_ros.scene.assemble import build_scene
-    from ego_pose_ros.scene.objects import SceneObject
-
-    info = rec.read_recording(bag, images=False)
-    objects = [SceneObject.from_description(o) for o in info.info.get("objects", [])]
-    scene, layout_objects = build_scene(objects)
-    layout = JointLayout.from_model(scene)
-    data = mujoco.MjData(scene)
-    index = {s: i for i, s in enumerate(info.gt_stamps_ns.tolist())}
-    scene.geom_rgba[scene.geom("ceiling").id, 3] = 0.0  # seen from above
-    scene.vis.global_.offwidth = max(scene.vis.global_.offwidth, size[0] // 2)
-    scene.vis.global_.offheight = max(scene.vis.global_.offheight, size[1])
-
-    width, height = size[0] // 2, size[1]
-    mode = result.get("mode", "policy")
-    titles = (f"estimate ({'physics policy' if mode == 'policy' else mode})", "ground truth")
-
-    def frames():
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.distance, cam.elevation, cam.azimuth = 4.0, -20.0, 135.0
-        with mujoco.Renderer(scene, height=height, width=width) as renderer:
-            t0 = result["stamps"][0] if result["stamps"] else 0
-            for k, (stamp, est, gt) in enumerate(zip(result["stamps"], result["est_qpos"],
-                                                     result["gt_qpos"])):
-                images = []
-                for title, q in zip(titles, (est, gt)):
-                    data.qpos[:len(q)] = q
-                    for name, adr in layout_objects.free_qpos.items():
-                        o = info.objects[name]
-                        data.qpos[adr:adr + 3] = o["position"][index[stamp]]
-                        data.qpos[adr + 3:adr + 7] = o["quat_wxyz"][index[stamp]]
-                    mujoco.mj_forward(scene, data)
-                    # from the room's centre side, so that no wall is in between
-                    cam.lookat[:] = [gt[0], gt[1], 0.9]
-                    cam.azimuth = float(np.degrees(np.arctan2(gt[1], gt[0])))
-                    renderer.update_scene(data, cam)
-                    images.append(label_panel(renderer.render().copy(), [
-                        title, f"frame {k}  t {(stamp - t0) / 1e9:5.2f} s"]))
-                yield np.concatenate(images, axis=1)
-
-    return write_video(path, frames(), 30.0, (2 * width, height))
-
-
 def format_metrics(result: dict) -> str:
     lines = [f"mode {result['mode']}: {result['frames_out']} of {result['frames_in']} frames "
              f"estimated, {result['fall_resets']} fall resets and "
@@ -427,8 +264,6 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
     if policy and not Path(policy).is_file():
         raise RunError(f"{policy}: no such policy checkpoint")
     if objects:
-        from ego_pose_ros.scene.catalog import load_catalog
-
         load_catalog(objects)  # a CatalogError (a ValueError) says what is wrong, up front
     live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight,
                      record_features=record_features, namespace=namespace, domain=domain,
@@ -453,8 +288,6 @@ def run_live(out: Path, policy: str | None = None, objects: str | Path | None = 
     if policy and not Path(policy).is_file():
         raise RunError(f"{policy}: no such policy checkpoint")
     if objects:
-        from ego_pose_ros.scene.catalog import load_catalog
-
         load_catalog(objects)
     estimate_dir, namespace, domain, graph, watch = _prepare(out, namespace, domain)
     fox = None
@@ -462,8 +295,6 @@ def run_live(out: Path, policy: str | None = None, objects: str | Path | None = 
     t0 = time.monotonic()
     try:
         if foxglove is not None:
-            from ego_pose_ros.ros.foxglove_live import FoxgloveLive
-
             fox = FoxgloveLive(watch.node, int(foxglove))
             log(f"Foxglove: open {fox.url}")
         for spec in G.graph(None, policy, record=estimate_dir if record else None,

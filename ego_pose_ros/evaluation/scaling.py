@@ -30,6 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ego_pose_ros import cluster
+from ego_pose_ros.dynamics.ppo import PPOConfig
+from ego_pose_ros.dynamics.reference import reference_paths
+from ego_pose_ros.dynamics.train import train_policy
 from ego_pose_ros.evaluation.bench import machine, samples_dir, shipped_config
 
 CONFIG = "train_policy_rfc_vio.yaml"
@@ -52,9 +56,6 @@ def project(per_worker_rollout: float, update_s_per_sample: float, cores: int) -
 
 def scaling(tmp: Path, iterations: int = 5, samples_per_iter: int = 8192,
             workers: tuple[int, ...] = (1, 2), log=print) -> dict:
-    from ego_pose_ros import cluster
-    from ego_pose_ros.dynamics.ppo import PPOConfig, train_policy
-    from ego_pose_ros.dynamics.reference import reference_paths
 
     data = tmp / "samples"
     if not data.is_dir():

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from ego_pose_ros import graph as G
-from ego_pose_ros.evaluation.run import Graph, RunError, default_bag, next_domain
-from ego_pose_ros.ros import qos
 from ego_pose_ros import recording as rec
+from ego_pose_ros.evaluation.run import default_bag
+from ego_pose_ros.launcher import Graph, RunError, next_domain
+from ego_pose_ros.ros import qos
 from ego_pose_ros.ros.watch import StageWatch
 
 SAMPLE_S = 2.0

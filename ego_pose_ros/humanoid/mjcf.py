@@ -11,8 +11,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ego_pose_ros.bvh import BvhSkeleton
 from ego_pose_ros.humanoid import spec
-from ego_pose_ros.motion.bvh import BvhSkeleton
 
 
 def _fmt(values) -> str:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import mujoco
 
-from ego_pose_ros.motion.bvh import BvhSkeleton, read_bvh
+from ego_pose_ros.bvh import BvhSkeleton, read_bvh
 
 REFERENCE_CLIP = "02_01.bvh"  # every shipped CMU clip has the same bone offsets
 

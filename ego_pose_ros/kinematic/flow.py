@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ego_pose_ros.atomic import save_arrays_atomic
+from ego_pose_ros.recording import iter_images
 
 GRID_CELL = 4
 DIS_PRESET = cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST
@@ -61,8 +62,6 @@ def flow_sequence(images) -> np.ndarray:
 
 def cached_flow(recording: str | Path, cache_dir: str | Path) -> np.ndarray:
     """The flow of a recording's camera frames, computed once and kept in ``cache_dir``."""
-    from ego_pose_ros.dataset.reader import iter_images
-
     recording = Path(recording)
     path = Path(cache_dir) / f"{recording.name}.flow.npy"
     if path.is_file():

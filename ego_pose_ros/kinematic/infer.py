@@ -23,8 +23,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import torch
+from scipy.spatial.transform import Rotation
 
-from ego_pose_ros.dataset.walks import heading
+from ego_pose_ros.geometry import camera_heading, heading
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.humanoid.placement import at_camera, place_on_cameras
@@ -152,3 +153,36 @@ def take_targets(estimator: KinematicEstimator, flows: np.ndarray, start_qpos: n
         qpos = place_on_cameras(estimator.layout, estimator.model, qpos, cam_position,
                                 cam_quat_wxyz)
     return qpos, states, phi
+
+
+class MeanPoseReference:
+    """The mean training pose, moved along the VIO head trajectory."""
+
+    def __init__(self, model: mujoco.MjModel, layout: JointLayout, estimator: KinematicEstimator):
+        sl = StateLayout(layout.num_joints)
+        mean = estimator.z_mean
+        tilt = mean[sl.tilt] / np.linalg.norm(mean[sl.tilt])
+        self.layout = layout
+        self.pose = layout.compose_qpos(np.array([0.0, 0.0, mean[sl.height][0]]), tilt,
+                                        mean[sl.angles])
+        data = mujoco.MjData(model)
+        data.qpos[:] = self.pose
+        mujoco.mj_kinematics(model, data)
+        cam = data.site_xpos[layout.head_camera_site].copy()
+        cam_quat = np.zeros(4)
+        mujoco.mju_mat2Quat(cam_quat, data.site_xmat[layout.head_camera_site])
+        self.cam_offset = cam  # root at the origin, heading 0
+        self.cam_yaw = float(camera_heading(cam_quat))
+
+    def estimate(self, vio_position: np.ndarray, vio_quat: np.ndarray) -> np.ndarray:
+        yaw = camera_heading(vio_quat) - self.cam_yaw
+        c, s = np.cos(yaw), np.sin(yaw)
+        off = self.cam_offset
+        root_xy = vio_position[:, :2] - np.stack([c * off[0] - s * off[1],
+                                                   s * off[0] + c * off[1]], axis=1)
+        tilt = Rotation.from_quat(self.layout.root_quat(self.pose)[[1, 2, 3, 0]])
+        quat = (Rotation.from_euler("z", yaw[:, None]) * tilt).as_quat()[:, [3, 0, 1, 2]]
+        T = len(vio_position)
+        pos = np.c_[root_xy, np.full(T, self.layout.root_pos(self.pose)[2])]
+        return self.layout.compose_qpos(pos, quat, np.tile(self.layout.joint_angles(self.pose),
+                                                           (T, 1)))

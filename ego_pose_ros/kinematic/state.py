@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ego_pose_ros.dataset.walks import heading
+from ego_pose_ros.geometry import heading
 from ego_pose_ros.humanoid.layout import JointLayout
 
 

@@ -17,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from ego_pose_ros.atomic import replacing
+from ego_pose_ros.checkpoint import save
 from ego_pose_ros.configfile import from_yaml
 from ego_pose_ros.dataset.reader import check_split_key, load_manifest, read_take, take_paths
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -149,10 +151,64 @@ def test_loss(net, split: Split, flow_scale, z_mean, z_std) -> float:
     return float(np.mean(losses))
 
 
+def _lr_at(config: TrainConfig, step: int) -> float:
+    """The cosine schedule from ``lr`` to ``lr_final`` over ``max_steps``."""
+    frac = min(1.0, step / max(1, config.max_steps))
+    return config.lr_final + 0.5 * (config.lr - config.lr_final) * (1 + np.cos(np.pi * frac))
+
+
+def _train_step(net, opt, split, rng, config: TrainConfig, step: int,
+                norm: tuple) -> tuple[float, int]:
+    """One optimiser step on a batch of random windows; its loss and frame count."""
+    flow_scale, z_mean, z_std = norm
+    f, s = _windows(split, rng, config.window, config.batch)
+    flow = torch.from_numpy(f / flow_scale).float()
+    target = torch.from_numpy((s - z_mean) / z_std).float()
+    for group in opt.param_groups:
+        group["lr"] = float(_lr_at(config, step))
+    z, _, _ = net(flow)
+    loss = ((z - target) ** 2).mean()
+    opt.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
+    opt.step()
+    return float(loss.detach()), f.shape[0] * f.shape[1]
+
+
+def _payload(net_cfg: NetConfig, net, opt, norm: tuple, layout: JointLayout,
+             config: TrainConfig, step: int, elapsed: float, curves: dict, data: dict) -> dict:
+    """The checkpoint: what inference needs (kinematic/checkpoint.py) and what resuming
+    needs (the optimiser, step, wall time, curves), with the data it was trained on."""
+    flow_scale, z_mean, z_std = norm
+    return {
+        "format": ckpt.FORMAT, "version": ckpt.VERSION, "net": ckpt.net_dict(net_cfg),
+        "state_dict": net.state_dict(), "optimizer": opt.state_dict(),
+        "flow_scale": flow_scale, "z_mean": torch.tensor(z_mean),
+        "z_std": torch.tensor(z_std), "joint_names": list(layout.joint_names),
+        "fps": 30.0, "train_config": asdict(config), "step": step, "elapsed_s": elapsed,
+        "curves": curves, "data": data,
+        "versions": {"torch": str(torch.__version__), "python": platform.python_version()},
+    }
+
+
+def _resume(out: Path, layout: JointLayout, key: str, net, opt) -> tuple:
+    """The checkpoint at ``out`` into ``net`` and ``opt``: its step, wall time, curves and
+    normalisation; ValueError for a checkpoint of another split."""
+    payload = ckpt.load(out, layout.joint_names)
+    was = payload.get("train_config", {}).get("split_key", "split")
+    if was != key:
+        raise ValueError(f"{out} was trained on the {was!r} split; cannot resume it on "
+                         f"{key!r}")
+    net.load_state_dict(payload["state_dict"])
+    opt.load_state_dict(payload["optimizer"])
+    norm = (payload["flow_scale"], payload["z_mean"].numpy(), payload["z_std"].numpy())
+    return payload["step"], payload["elapsed_s"], payload["curves"], norm
+
+
 def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConfig(),
           resume: bool = False, progress: bool = True, net_cfg: NetConfig | None = None) -> dict:
-    from tqdm import tqdm
-
+    """Train PoseReg on the data set's training split (``resume``: from the checkpoint at
+    ``out``, within the same budget); writes the checkpoint, its curves and a summary."""
     data_dir, out = Path(data_dir), Path(out)
     torch.set_num_threads(config.threads)
     layout = JointLayout.from_model(load_model())
@@ -174,68 +230,38 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     curves = {"train_step": [], "train_loss": [], "test_step": [], "test_loss": []}
     rng = np.random.default_rng(config.seed)
     if resume and out.exists():
-        payload = ckpt.load(out, layout.joint_names)
-        was = payload.get("train_config", {}).get("split_key", "split")
-        if was != key:
-            raise ValueError(f"{out} was trained on the {was!r} split; cannot resume it on "
-                             f"{key!r}")
-        net.load_state_dict(payload["state_dict"])
-        opt.load_state_dict(payload["optimizer"])
-        step, elapsed = payload["step"], payload["elapsed_s"]
-        curves = payload["curves"]
-        flow_scale, z_mean, z_std = (payload["flow_scale"], payload["z_mean"].numpy(),
-                                     payload["z_std"].numpy())
+        step, elapsed, curves, (flow_scale, z_mean, z_std) = _resume(out, layout, key, net, opt)
         rng = np.random.default_rng([config.seed, step])
     budget = config.max_minutes * 60.0
 
-    def lr_at(s: int) -> float:
-        frac = min(1.0, s / max(1, config.max_steps))
-        return config.lr_final + 0.5 * (config.lr - config.lr_final) * (1 + np.cos(np.pi * frac))
+    data = {"dir": str(data_dir), "parameters_seed": manifest["parameters"]["seed"],
+            "takes": manifest["parameters"]["takes"], "split_key": key,
+            "train_takes": len(train_split.ids),
+            "test_takes": len(test_split.ids) if held_out else 0,
+            "train_frames": int(sum(len(s) for s in train_split.states))}
 
     def payload_now() -> dict:
-        return {
-            "format": ckpt.FORMAT, "version": ckpt.VERSION, "net": ckpt.net_dict(net_cfg),
-            "state_dict": net.state_dict(), "optimizer": opt.state_dict(),
-            "flow_scale": flow_scale, "z_mean": torch.tensor(z_mean),
-            "z_std": torch.tensor(z_std), "joint_names": list(layout.joint_names),
-            "fps": 30.0, "train_config": asdict(config), "step": step, "elapsed_s": elapsed,
-            "curves": curves,
-            "data": {"dir": str(data_dir), "parameters_seed": manifest["parameters"]["seed"],
-                     "takes": manifest["parameters"]["takes"],
-                     "split_key": key, "train_takes": len(train_split.ids),
-                     "test_takes": len(test_split.ids) if held_out else 0,
-                     "train_frames": int(sum(len(s) for s in train_split.states))},
-            "versions": {"torch": str(torch.__version__), "python": platform.python_version()},
-        }
+        return _payload(net_cfg, net, opt, (flow_scale, z_mean, z_std), layout, config, step,
+                        elapsed, curves, data)
 
     bar = tqdm(total=config.max_steps, initial=step, unit="step", disable=not progress)
     start = time.perf_counter() - elapsed
     samples = 0
     t_run = time.perf_counter()
     while step < config.max_steps and time.perf_counter() - start < budget:
-        f, s = _windows(train_split, rng, config.window, config.batch)
-        flow = torch.from_numpy(f / flow_scale).float()
-        target = torch.from_numpy((s - z_mean) / z_std).float()
-        for group in opt.param_groups:
-            group["lr"] = float(lr_at(step))
-        z, _, _ = net(flow)
-        loss = ((z - target) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
-        opt.step()
+        loss, frames = _train_step(net, opt, train_split, rng, config, step,
+                                   (flow_scale, z_mean, z_std))
         step += 1
-        samples += f.shape[0] * f.shape[1]
+        samples += frames
         curves["train_step"].append(step)
-        curves["train_loss"].append(float(loss.detach()))
+        curves["train_loss"].append(loss)
         if step % config.eval_every == 0 or step == 1:
             curves["test_step"].append(step)
             curves["test_loss"].append(test_loss(net, test_split, flow_scale, z_mean, z_std))
-            bar.set_postfix(train=f"{float(loss.detach()):.3f}",
-                            test=f"{curves['test_loss'][-1]:.3f}")
+            bar.set_postfix(train=f"{loss:.3f}", test=f"{curves['test_loss'][-1]:.3f}")
         if step % config.checkpoint_every == 0:
             elapsed = time.perf_counter() - start
-            ckpt.save(out, payload_now())
+            save(out, payload_now())
         bar.update(1)
     bar.close()
     elapsed = time.perf_counter() - start
@@ -245,7 +271,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     payload = payload_now()
     run_s = time.perf_counter() - t_run
     payload["last_run"] = {"seconds": run_s, "frames_per_s": samples / max(run_s, 1e-9)}
-    ckpt.save(out, payload)
+    save(out, payload)
     _plot(curves, out.with_suffix(".curves.png"))
     summary = {"steps": step, "elapsed_s": round(elapsed, 1),
                "train_loss": float(np.mean(curves["train_loss"][-50:])),

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ego_pose_ros.motion.bvh import BvhClip, BvhSkeleton
+from ego_pose_ros.bvh import BvhClip, BvhSkeleton
 from ego_pose_ros.motion.motion import Defect
 
 MAX_ROOT_SPEED_M_S = 10.0  # faster than a sprint: a capture glitch

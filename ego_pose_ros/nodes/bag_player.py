@@ -51,22 +51,21 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rosgraph_msgs.msg import Clock
 
-from contextlib import ExitStack
-
-from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.recording import (cdr_header_stamp, check_complete, has_header, open_reader,
                                     with_header_stamp)
+from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.node import PipelineNode, message_class, relative
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import PipelineExecutor
-
 
 IMAGE_TOPICS = ("/camera/image_raw", "/camera/image_raw/compressed")
 LOOP_GAP_NS = 33_333_333  # one frame at 30 Hz between a pass's end and the next one's start
@@ -215,8 +214,6 @@ class BagPlayer(PipelineNode):
 
     def flush(self, timeout_s: float = 2.0) -> None:
         """Wait until reliable subscribers have every message, before the process ends."""
-        from rclpy.duration import Duration
-
         for pub in self.publishers_.values():
             pub.wait_for_all_acked(Duration(seconds=timeout_s))
 

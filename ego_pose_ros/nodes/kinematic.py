@@ -36,8 +36,7 @@ from sensor_msgs.msg import Image, JointState
 
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
-from ego_pose_ros.kinematic.evaluate import MeanPoseReference
-from ego_pose_ros.kinematic.infer import ANCHORS, KinematicEstimator
+from ego_pose_ros.kinematic.infer import ANCHORS, KinematicEstimator, MeanPoseReference
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
 from ego_pose_ros.ros.node import PipelineNode

@@ -23,7 +23,7 @@ from ego_pose_ros.recording.cdr import (  # noqa: F401
     FAST_DDS_TRAILING_BYTES, _typestore, cdr_header_stamp, deserialize, has_header,
     with_header_stamp)
 from ego_pose_ros.recording.reader import (  # noqa: F401
-    Recording, check_complete, iter_messages, list_topics, open_reader, read_recording)
+    Recording, check_complete, iter_images, iter_messages, list_topics, open_reader, read_recording)
 from ego_pose_ros.recording.topics import (  # noqa: F401
     BAG_VERSION, CAMERA_FRAME, CAMERA_INFO, CAMERA_INFO_MSG, COMPRESSED_FORMATS,
     COMPRESSED_IMAGE_MSG, GT_HEAD, GT_JOINTS, GT_OBJECTS_PREFIX, GT_ROOT, IMAGE,

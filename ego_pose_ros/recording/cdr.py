@@ -1,23 +1,31 @@
 """Messages without ROS: the rosbags typestore for ROS 2 Jazzy, building messages from numpy
 (quaternions w x y z here, x y z w in geometry_msgs: converted here and nowhere else), and CDR
-bytes (header stamps read and rewritten in place, Fast DDS's trailing bytes accepted)."""
+bytes (header stamps read and rewritten in place, Fast DDS's trailing bytes accepted), and
+messages decoded back to numpy (decode_message), each failure a RecordingError."""
 
 from __future__ import annotations
 
+import json
 import operator
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, get_typestore
 
-from ego_pose_ros.recording.topics import _MAX_STAMP_NS
+from ego_pose_ros.recording.topics import (_MAX_STAMP_NS, CAMERA_INFO_MSG, COMPRESSED_FORMATS,
+                                           COMPRESSED_IMAGE_MSG, IMAGE_MSG, JOINT_STATE_MSG,
+                                           ODOMETRY_MSG, POSE_STAMPED_MSG, RAW_ENCODINGS,
+                                           STRING_MSG, SUPPORTED_MSGTYPES, TAKE_INFO,
+                                           RecordingError)
 
 
 @lru_cache(maxsize=1)
 def _typestore():
     """The ROS 2 Jazzy typestore (built on first use, not at import)."""
-    from rosbags.typesys import Stores, get_typestore
-
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -151,8 +159,6 @@ FAST_DDS_TRAILING_BYTES = 16
 def deserialize(raw, msgtype: str):
     """rosbags' CDR deserializer, also accepting the few bytes past the end that Fast DDS
     leaves in some messages (recordings of the bytes as they came off the wire carry them)."""
-    from rosbags.serde import SerdeError
-
     store = _typestore()
     try:
         return store.deserialize_cdr(raw, msgtype)
@@ -168,3 +174,69 @@ def deserialize(raw, msgtype: str):
                              f"{len(raw) - 4 - pos} bytes past its end, expected at most "
                              f"{FAST_DDS_TRAILING_BYTES}") from exc
         return message
+
+
+def _decode_image(msg, path: Path, topic: str) -> np.ndarray:
+    enc = msg.encoding
+    if enc not in RAW_ENCODINGS:
+        raise RecordingError(f"{path}: image on {topic} has encoding {enc!r}; supported "
+                             f"encodings are {', '.join(RAW_ENCODINGS)}")
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if step < 3 * w or data.size < h * step:
+        raise RecordingError(f"{path}: {enc} image on {topic} of {w}x{h} needs step >= {3 * w} "
+                             f"and {h * max(step, 3 * w)} bytes; found step {step} and "
+                             f"{data.size} bytes")
+    img = data[:h * step].reshape(h, step)[:, :3 * w].reshape(h, w, 3)
+    return np.ascontiguousarray(img[:, :, ::-1] if enc == "bgr8" else img)
+
+
+def _decode_compressed(msg, path: Path, topic: str) -> np.ndarray:
+    fmt = msg.format.lower()
+    if not any(f in fmt for f in COMPRESSED_FORMATS) and "jpg" not in fmt:
+        raise RecordingError(f"{path}: compressed image on {topic} has format {msg.format!r}; "
+                             f"supported formats are {', '.join(COMPRESSED_FORMATS)}")
+    bgr = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None or bgr.ndim != 3 or bgr.shape[2] != 3:
+        raise RecordingError(f"{path}: compressed image on {topic} (format {msg.format!r}) "
+                             f"could not be decoded into a 3-channel image")
+    return np.ascontiguousarray(bgr[:, :, ::-1])
+
+
+def decode_message(msgtype: str, msg, path: Path, topic: str, log_ns: int):
+    """(stamp_ns, value) of one deserialized message."""
+    if msgtype == IMAGE_MSG:
+        return _stamp_of(msg.header), _decode_image(msg, path, topic)
+    if msgtype == COMPRESSED_IMAGE_MSG:
+        return _stamp_of(msg.header), _decode_compressed(msg, path, topic)
+    if msgtype == CAMERA_INFO_MSG:
+        return _stamp_of(msg.header), {
+            "K": np.asarray(msg.k, dtype=np.float64).reshape(3, 3).copy(),
+            "width": int(msg.width), "height": int(msg.height),
+            "frame_id": msg.header.frame_id}
+    if msgtype == ODOMETRY_MSG:
+        return _stamp_of(msg.header), {
+            "position": _xyz(msg.pose.pose.position),
+            "quat_wxyz": _quat_wxyz(msg.pose.pose.orientation),
+            "linear_velocity": _xyz(msg.twist.twist.linear),
+            "angular_velocity": _xyz(msg.twist.twist.angular),
+            "frame_id": msg.header.frame_id, "child_frame_id": msg.child_frame_id}
+    if msgtype == JOINT_STATE_MSG:
+        return _stamp_of(msg.header), {
+            "names": list(msg.name),
+            "position": np.asarray(msg.position, dtype=np.float64).copy(),
+            "velocity": np.asarray(msg.velocity, dtype=np.float64).copy()}
+    if msgtype == POSE_STAMPED_MSG:
+        return _stamp_of(msg.header), {
+            "position": _xyz(msg.pose.position), "quat_wxyz": _quat_wxyz(msg.pose.orientation),
+            "frame_id": msg.header.frame_id}
+    if msgtype == STRING_MSG:
+        if topic != TAKE_INFO:
+            return log_ns, msg.data
+        try:
+            return log_ns, json.loads(msg.data)
+        except json.JSONDecodeError as exc:
+            raise RecordingError(f"{path}: {TAKE_INFO} should hold JSON; found "
+                                 f"{msg.data[:60]!r} ({exc})") from None
+    raise RecordingError(f"{path}: topic {topic} has message type {msgtype}; expected one of "
+                         f"{', '.join(SUPPORTED_MSGTYPES)}")

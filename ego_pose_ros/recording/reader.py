@@ -3,7 +3,6 @@ message (:func:`iter_messages`), or gathered into numpy arrays (:func:`read_reco
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -11,14 +10,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rosbags.rosbag2 import Reader
 
-from ego_pose_ros.recording.cdr import (
-    cdr_header_stamp, deserialize, _quat_wxyz, _stamp_of, _xyz)
-from ego_pose_ros.recording.topics import (
-    CAMERA_INFO, CAMERA_INFO_MSG, COMPRESSED_FORMATS, COMPRESSED_IMAGE_MSG, GT_HEAD, GT_JOINTS,
-    GT_ROOT, IMAGE, IMAGE_COMPRESSED, IMAGE_MSG, JOINT_STATE_MSG, _OBJECT_TOPIC, ODOMETRY_MSG,
-    POSE_STAMPED_MSG, RAW_ENCODINGS, STRING_MSG, SUPPORTED_MSGTYPES, TAKE_INFO, VIO, RecordingError,
-    expected_type)
+from ego_pose_ros.recording.cdr import cdr_header_stamp, decode_message, deserialize
+from ego_pose_ros.recording.topics import (_OBJECT_TOPIC, CAMERA_INFO, CAMERA_INFO_MSG,
+                                           COMPRESSED_IMAGE_MSG, GT_HEAD, GT_JOINTS, GT_ROOT, IMAGE,
+                                           IMAGE_COMPRESSED, IMAGE_MSG, JOINT_STATE_MSG,
+                                           ODOMETRY_MSG, POSE_STAMPED_MSG, STRING_MSG,
+                                           SUPPORTED_MSGTYPES, TAKE_INFO, VIO, RecordingError,
+                                           expected_type)
 
 
 def _read_error(path: Path, exc: BaseException) -> RecordingError:
@@ -30,8 +30,6 @@ def _read_error(path: Path, exc: BaseException) -> RecordingError:
 @contextmanager
 def open_reader(path: Path):
     """An open rosbags Reader on ``path``, with every failure as a RecordingError."""
-    from rosbags.rosbag2 import Reader
-
     if not path.exists():
         raise RecordingError(f"{path}: does not exist; expected a rosbag2 directory "
                              f"(with metadata.yaml) or an .mcap file")
@@ -91,74 +89,6 @@ def list_topics(path: str | Path) -> dict[str, str]:
         return {conn.topic: conn.msgtype for conn in reader.connections}
 
 
-def _decode_image(msg, path: Path, topic: str) -> np.ndarray:
-    enc = msg.encoding
-    if enc not in RAW_ENCODINGS:
-        raise RecordingError(f"{path}: image on {topic} has encoding {enc!r}; supported "
-                             f"encodings are {', '.join(RAW_ENCODINGS)}")
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if step < 3 * w or data.size < h * step:
-        raise RecordingError(f"{path}: {enc} image on {topic} of {w}x{h} needs step >= {3 * w} "
-                             f"and {h * max(step, 3 * w)} bytes; found step {step} and "
-                             f"{data.size} bytes")
-    img = data[:h * step].reshape(h, step)[:, :3 * w].reshape(h, w, 3)
-    return np.ascontiguousarray(img[:, :, ::-1] if enc == "bgr8" else img)
-
-
-def _decode_compressed(msg, path: Path, topic: str) -> np.ndarray:
-    import cv2
-
-    fmt = msg.format.lower()
-    if not any(f in fmt for f in COMPRESSED_FORMATS) and "jpg" not in fmt:
-        raise RecordingError(f"{path}: compressed image on {topic} has format {msg.format!r}; "
-                             f"supported formats are {', '.join(COMPRESSED_FORMATS)}")
-    bgr = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None or bgr.ndim != 3 or bgr.shape[2] != 3:
-        raise RecordingError(f"{path}: compressed image on {topic} (format {msg.format!r}) "
-                             f"could not be decoded into a 3-channel image")
-    return np.ascontiguousarray(bgr[:, :, ::-1])
-
-
-def _decode(msgtype: str, msg, path: Path, topic: str, log_ns: int):
-    """(stamp_ns, value) of one deserialized message."""
-    if msgtype == IMAGE_MSG:
-        return _stamp_of(msg.header), _decode_image(msg, path, topic)
-    if msgtype == COMPRESSED_IMAGE_MSG:
-        return _stamp_of(msg.header), _decode_compressed(msg, path, topic)
-    if msgtype == CAMERA_INFO_MSG:
-        return _stamp_of(msg.header), {
-            "K": np.asarray(msg.k, dtype=np.float64).reshape(3, 3).copy(),
-            "width": int(msg.width), "height": int(msg.height),
-            "frame_id": msg.header.frame_id}
-    if msgtype == ODOMETRY_MSG:
-        return _stamp_of(msg.header), {
-            "position": _xyz(msg.pose.pose.position),
-            "quat_wxyz": _quat_wxyz(msg.pose.pose.orientation),
-            "linear_velocity": _xyz(msg.twist.twist.linear),
-            "angular_velocity": _xyz(msg.twist.twist.angular),
-            "frame_id": msg.header.frame_id, "child_frame_id": msg.child_frame_id}
-    if msgtype == JOINT_STATE_MSG:
-        return _stamp_of(msg.header), {
-            "names": list(msg.name),
-            "position": np.asarray(msg.position, dtype=np.float64).copy(),
-            "velocity": np.asarray(msg.velocity, dtype=np.float64).copy()}
-    if msgtype == POSE_STAMPED_MSG:
-        return _stamp_of(msg.header), {
-            "position": _xyz(msg.pose.position), "quat_wxyz": _quat_wxyz(msg.pose.orientation),
-            "frame_id": msg.header.frame_id}
-    if msgtype == STRING_MSG:
-        if topic != TAKE_INFO:
-            return log_ns, msg.data
-        try:
-            return log_ns, json.loads(msg.data)
-        except json.JSONDecodeError as exc:
-            raise RecordingError(f"{path}: {TAKE_INFO} should hold JSON; found "
-                                 f"{msg.data[:60]!r} ({exc})") from None
-    raise RecordingError(f"{path}: topic {topic} has message type {msgtype}; expected one of "
-                         f"{', '.join(SUPPORTED_MSGTYPES)}")
-
-
 def _iter_open(reader, path: Path, topics: Iterable[str] | None,
                decode_images: bool = True) -> Iterator[tuple[str, int, Any]]:
     """Messages of an open reader; with ``decode_images`` False, images yield None."""
@@ -192,7 +122,7 @@ def _iter_open(reader, path: Path, topics: Iterable[str] | None,
         if skip:
             yield conn.topic, stamp, None
         else:
-            yield (conn.topic, *_decode(conn.msgtype, msg, path, conn.topic, log_ns))
+            yield (conn.topic, *decode_message(conn.msgtype, msg, path, conn.topic, log_ns))
 
 
 def iter_messages(path: str | Path, topics: Iterable[str] | None = None
@@ -258,8 +188,86 @@ class _Series:
         return np.stack([r[cols] for r in self.rows]).astype(np.float64)
 
 
+def iter_images(path: str | Path) -> Iterator[tuple[int, np.ndarray]]:
+    """(stamp_ns, rgb image) of a recording's camera frames, streamed (raw or compressed)."""
+    for topic, stamp, image in iter_messages(path, [IMAGE, IMAGE_COMPRESSED]):
+        yield stamp, image
+
+
 def _pose_row(value: dict) -> np.ndarray:
     return np.concatenate([value["position"], value["quat_wxyz"]])
+
+
+def _known_topics(reader, path: Path):
+    """The recording's topics this layout reads, each checked for its message type: the
+    types and message counts by topic, the image topic (raw preferred), the object pose
+    topics by object name, and the topics to read."""
+    types = {c.topic: c.msgtype for c in reader.connections}
+    counts: dict[str, int] = {}
+    for c in reader.connections:
+        counts[c.topic] = counts.get(c.topic, 0) + int(c.msgcount)
+    image_topic = IMAGE if IMAGE in types else (
+        IMAGE_COMPRESSED if IMAGE_COMPRESSED in types else None)
+    expected = {IMAGE: IMAGE_MSG, IMAGE_COMPRESSED: COMPRESSED_IMAGE_MSG,
+                CAMERA_INFO: CAMERA_INFO_MSG, VIO: ODOMETRY_MSG,
+                GT_JOINTS: JOINT_STATE_MSG, GT_ROOT: POSE_STAMPED_MSG,
+                GT_HEAD: POSE_STAMPED_MSG, TAKE_INFO: STRING_MSG}
+    objects = {m["name"]: t for t in types if (m := _OBJECT_TOPIC.match(t))}
+    expected.update({t: POSE_STAMPED_MSG for t in objects.values()})
+    for topic, msgtype in expected.items():
+        if topic in types and types[topic] != msgtype:
+            raise RecordingError(f"{path}: topic {topic} should carry {msgtype}; found "
+                                 f"{types[topic]}")
+    wanted = [t for t in expected if t in types
+              and (t not in (IMAGE, IMAGE_COMPRESSED) or t == image_topic)]
+    return types, counts, image_topic, objects, wanted
+
+
+def _with_image(frames: np.ndarray | None, n: int, image: np.ndarray, count: int, path: Path,
+                topic: str, stamp: int) -> np.ndarray:
+    """``frames`` (allocated for ``count`` images at the first) with ``image`` as its n-th;
+    RecordingError for an image of another size."""
+    if frames is None:
+        frames = np.zeros((max(count, 1), *image.shape), dtype=np.uint8)
+    elif image.shape != frames.shape[1:]:
+        raise RecordingError(f"{path}: images on {topic} should all be {frames.shape[1:]}; "
+                             f"found {image.shape} at {stamp} ns")
+    if n == len(frames):   # metadata undercounted
+        frames = np.concatenate([frames, np.zeros_like(frames)])
+    frames[n] = image
+    return frames
+
+
+def _joint_state(value: dict, joint_names, path: Path, stamp: int):
+    """A joint state's positions and velocities (NaN where it has none), checked against
+    the joints the first one named."""
+    names, pos, vel = value["names"], value["position"], value["velocity"]
+    if names != joint_names:
+        raise RecordingError(f"{path}: joint states should all name the joints "
+                             f"{joint_names}; found {names} at {stamp} ns")
+    if vel.size == 0:
+        vel = np.full(len(names), np.nan)
+    if pos.shape != (len(names),) or vel.shape != (len(names),):
+        raise RecordingError(f"{path}: joint state at {stamp} ns should have "
+                             f"{len(names)} positions and velocities; found "
+                             f"{pos.size} and {vel.size}")
+    return pos, vel
+
+
+def _ground_truth_stamps(path: Path, types: dict, stamps_by_topic: dict) -> np.ndarray:
+    """The stamps every ground-truth topic of the recording shares; RecordingError where
+    two differ."""
+    first = None
+    for topic, stamps in stamps_by_topic.items():
+        if topic not in types:
+            continue
+        if first is None:
+            first = (topic, stamps)
+        elif stamps != first[1]:
+            raise RecordingError(f"{path}: ground truth on {topic} should share the stamps "
+                                 f"of {first[0]} ({len(first[1])} messages); found "
+                                 f"{len(stamps)} messages with different stamps")
+    return np.asarray(first[1] if first else [], dtype=np.int64)
 
 
 def read_recording(path: str | Path, images: bool = True) -> Recording:
@@ -272,25 +280,7 @@ def read_recording(path: str | Path, images: bool = True) -> Recording:
     """
     path = Path(path)
     with open_reader(path) as reader:
-        types = {c.topic: c.msgtype for c in reader.connections}
-        counts: dict[str, int] = {}
-        for c in reader.connections:
-            counts[c.topic] = counts.get(c.topic, 0) + int(c.msgcount)
-        image_topic = IMAGE if IMAGE in types else (
-            IMAGE_COMPRESSED if IMAGE_COMPRESSED in types else None)
-        expected = {IMAGE: IMAGE_MSG, IMAGE_COMPRESSED: COMPRESSED_IMAGE_MSG,
-                    CAMERA_INFO: CAMERA_INFO_MSG, VIO: ODOMETRY_MSG,
-                    GT_JOINTS: JOINT_STATE_MSG, GT_ROOT: POSE_STAMPED_MSG,
-                    GT_HEAD: POSE_STAMPED_MSG, TAKE_INFO: STRING_MSG}
-        objects = {m["name"]: t for t in types if (m := _OBJECT_TOPIC.match(t))}
-        expected.update({t: POSE_STAMPED_MSG for t in objects.values()})
-        for topic, msgtype in expected.items():
-            if topic in types and types[topic] != msgtype:
-                raise RecordingError(f"{path}: topic {topic} should carry {msgtype}; found "
-                                     f"{types[topic]}")
-        wanted = [t for t in expected if t in types
-                  and (t not in (IMAGE, IMAGE_COMPRESSED) or t == image_topic)]
-
+        types, counts, image_topic, objects, wanted = _known_topics(reader, path)
         rec = Recording(path=path)
         image_stamps: list[int] = []
         frames: np.ndarray | None = None
@@ -303,16 +293,8 @@ def read_recording(path: str | Path, images: bool = True) -> Recording:
         for topic, stamp, value in _iter_open(reader, path, wanted, decode_images=images):
             if topic == image_topic:
                 if images:
-                    if frames is None:
-                        frames = np.zeros((max(counts.get(topic, 1), 1), *value.shape),
-                                          dtype=np.uint8)
-                    elif value.shape != frames.shape[1:]:
-                        raise RecordingError(
-                            f"{path}: images on {topic} should all be {frames.shape[1:]}; "
-                            f"found {value.shape} at {stamp} ns")
-                    if len(image_stamps) == len(frames):   # metadata undercounted
-                        frames = np.concatenate([frames, np.zeros_like(frames)])
-                    frames[len(image_stamps)] = value
+                    frames = _with_image(frames, len(image_stamps), value, counts.get(topic, 1),
+                                         path, topic, stamp)
                 image_stamps.append(stamp)
             elif topic == CAMERA_INFO:
                 if rec.camera is None:
@@ -328,18 +310,9 @@ def read_recording(path: str | Path, images: bool = True) -> Recording:
                     [value["position"], value["quat_wxyz"], value["linear_velocity"],
                      value["angular_velocity"]]))
             elif topic == GT_JOINTS:
-                names, pos, vel = value["names"], value["position"], value["velocity"]
                 if not joint_stamps:
-                    rec.joint_names = names
-                elif names != rec.joint_names:
-                    raise RecordingError(f"{path}: joint states should all name the joints "
-                                         f"{rec.joint_names}; found {names} at {stamp} ns")
-                if vel.size == 0:
-                    vel = np.full(len(names), np.nan)
-                if pos.shape != (len(names),) or vel.shape != (len(names),):
-                    raise RecordingError(f"{path}: joint state at {stamp} ns should have "
-                                         f"{len(names)} positions and velocities; found "
-                                         f"{pos.size} and {vel.size}")
+                    rec.joint_names = value["names"]
+                pos, vel = _joint_state(value, rec.joint_names, path, stamp)
                 joint_stamps.append(stamp)
                 joints_p.append(pos)
                 joints_v.append(vel)
@@ -367,18 +340,8 @@ def read_recording(path: str | Path, images: bool = True) -> Recording:
                                                    root.rows_array(slice(3, 7)))
     rec.gt_head_position, rec.gt_head_quat_wxyz = (head.rows_array(slice(0, 3)),
                                                    head.rows_array(slice(3, 7)))
-    gt_stamps = None
-    for topic, stamps in ((GT_JOINTS, joint_stamps), (GT_ROOT, root.stamps),
-                          (GT_HEAD, head.stamps)):
-        if topic not in types:
-            continue
-        if gt_stamps is None:
-            gt_stamps = (topic, stamps)
-        elif stamps != gt_stamps[1]:
-            raise RecordingError(f"{path}: ground truth on {topic} should share the stamps "
-                                 f"of {gt_stamps[0]} ({len(gt_stamps[1])} messages); found "
-                                 f"{len(stamps)} messages with different stamps")
-    rec.gt_stamps_ns = np.asarray(gt_stamps[1] if gt_stamps else [], dtype=np.int64)
+    rec.gt_stamps_ns = _ground_truth_stamps(path, types, {
+        GT_JOINTS: joint_stamps, GT_ROOT: root.stamps, GT_HEAD: head.stamps})
     rec.objects = {name: {"stamps_ns": s.stamps_array(), "position": s.rows_array(slice(0, 3)),
                           "quat_wxyz": s.rows_array(slice(3, 7))}
                    for name, s in sorted(obj_series.items())}

@@ -8,22 +8,24 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
-from ego_pose_ros.recording.cdr import (
-    _check_rgb, _check_stamp, _covariance, _header, _msg, _point_msg, _quaternion_msg, _typestore,
-    _vector, _vector3_msg)
-from ego_pose_ros.recording.topics import (
-    BAG_VERSION, CAMERA_FRAME, CAMERA_INFO, CAMERA_INFO_MSG, COMPRESSED_IMAGE_MSG, GT_JOINTS, IMAGE,
-    IMAGE_COMPRESSED, IMAGE_MSG, _INFINITE, JOINT_STATE_MSG, ODOMETRY_MSG, PARTIAL_SUFFIX,
-    POSE_STAMPED_MSG, STRING_MSG, TAKE_INFO, VIO, WORLD_FRAME, RecordingError)
+from ego_pose_ros.recording.cdr import (_check_rgb, _check_stamp, _covariance, _header, _msg,
+                                        _point_msg, _quaternion_msg, _typestore, _vector,
+                                        _vector3_msg)
+from ego_pose_ros.recording.topics import (_INFINITE, BAG_VERSION, CAMERA_FRAME, CAMERA_INFO,
+                                           CAMERA_INFO_MSG, COMPRESSED_IMAGE_MSG, GT_JOINTS, IMAGE,
+                                           IMAGE_COMPRESSED, IMAGE_MSG, JOINT_STATE_MSG,
+                                           ODOMETRY_MSG, PARTIAL_SUFFIX, POSE_STAMPED_MSG,
+                                           STRING_MSG, TAKE_INFO, VIO, WORLD_FRAME, RecordingError)
 
 
 def _qos(reliable: bool, transient_local: bool, depth: int):
     """One offered QoS profile, as rosbag2 records a publisher's QoS."""
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                    QosReliability, QosTime)
-
     infinite = QosTime(*_INFINITE)
     return Qos(
         history=QosHistory.KEEP_LAST,
@@ -63,8 +65,6 @@ class RecordingWriter:
     def __init__(self, path: str | Path, compressed_images: bool = False,
                  jpeg_quality: int = 90):
         """Start a recording that will appear at ``path`` when closed."""
-        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         if isinstance(jpeg_quality, bool) or not isinstance(jpeg_quality, int) \
@@ -142,8 +142,6 @@ class RecordingWriter:
     def _write_cdr(self, topic: str, msgtype: str, serialize, stamp_ns: int) -> None:
         """Write the CDR bytes that ``serialize()`` returns on ``topic`` with log time
         ``stamp_ns`` (called once the topic and its connection are checked)."""
-        from rosbags.rosbag2 import WriterError
-
         if self._state != "open":
             raise RecordingError(f"{self.path}: cannot write to {topic}, the recording is "
                                  f"{self._state}")
@@ -215,8 +213,6 @@ class RecordingWriter:
         rgb = _check_rgb(rgb)
         header = _header(stamp, frame_id)
         if self.compressed_images:
-            import cv2
-
             ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[:, :, ::-1]),
                                    [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
             if not ok:

@@ -1,1 +1,2 @@
-"""The only place that knows ROS message types: message <-> numpy conversion, recordings."""
+"""The only place that knows ROS message types (layer 7): message <-> numpy conversion, QoS,
+parameters, the nodes' base class, spinning, time sync, diagnostics, the graph observer."""

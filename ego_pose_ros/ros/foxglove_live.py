@@ -10,9 +10,11 @@ is how Foxglove reads ROS 2 natively (no conversion here). Open Foxglove, "Open 
 
 from __future__ import annotations
 
+from rosbags.typesys import Stores, get_typestore
+
+from ego_pose_ros.recording import cdr_header_stamp, has_header
 from ego_pose_ros.ros import qos
 from ego_pose_ros.ros.node import message_class, relative
-from ego_pose_ros.recording import cdr_header_stamp, has_header
 
 LIVE_TOPICS = {
     "/ego/pose/skeleton": "visualization_msgs/msg/MarkerArray",
@@ -29,8 +31,6 @@ DEFAULT_PORT = 8765
 def ros2_schema(msgtype: str) -> bytes:
     """The ROS 2 message definition of a type with its dependencies (the ros2msg schema
     MCAP and Foxglove read)."""
-    from rosbags.typesys import Stores, get_typestore
-
     return get_typestore(Stores.ROS2_JAZZY).generate_msgdef(msgtype, ros_version=2)[0].encode()
 
 

@@ -12,7 +12,7 @@ and calls the callbacks directly, one per ``spin_once`` as rclpy does. Where a n
 the short path does not handle (clients, waitables, guard conditions of its own, coroutine
 callbacks, tasks), it spins on rclpy's own loop instead. It uses the executor's internals
 and rclpy's wait set binding as rclpy 7.1 (Jazzy, pinned in requirements.txt) has them;
-test/test_executor.py checks the semantics it keeps.
+test/unit/test_executor.py checks the semantics it keeps.
 """
 
 from __future__ import annotations

@@ -25,7 +25,10 @@ from pathlib import Path
 
 import yaml
 
+from ego_pose_ros import recording as rec
 from ego_pose_ros.atomic import write_text_atomic
+from ego_pose_ros.scene.markers import MarkerModel
+from ego_pose_ros.scene.objects import SceneObject
 
 KINDS = ("chair", "box", "obstacle")
 POSE_KEYS = ("position", "yaw")
@@ -39,9 +42,6 @@ class CatalogError(ValueError):
 def check_objects(objects, source: str) -> list[dict]:
     """The descriptions of ``objects`` (a list of dicts), each checked as the nodes will use
     it (scene object and marker model), with no pose; a CatalogError names the first bad one."""
-    from ego_pose_ros.scene.markers import MarkerModel
-    from ego_pose_ros.scene.objects import SceneObject
-
     if not isinstance(objects, list):
         raise CatalogError(f"{source}: expected a list of objects, found "
                            f"{type(objects).__name__}")
@@ -101,8 +101,6 @@ def load_catalog(path: str | Path) -> list[dict]:
 
 def catalog_from_recordings(bags: list[str | Path]) -> list[dict]:
     """Every object the recordings' /take/info describe, once by name, without its pose."""
-    from ego_pose_ros import recording as rec
-
     out: dict[str, dict] = {}
     for bag in bags:
         for d in rec.read_recording(bag, images=False).info.get("objects", []):

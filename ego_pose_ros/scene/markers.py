@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ego_pose_ros.geometry import object_yaw
 from ego_pose_ros.scene.assemble import marker_frame
 from ego_pose_ros.scene.objects import ARUCO_DICTIONARY
 
@@ -143,3 +144,22 @@ class ObjectTracker:
         yaw = float(np.arctan2(v[1], v[0]))
         p = np.r_[xy / n, FLOOR_Z]
         return p, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,
+                  cam_quat: np.ndarray) -> dict[str, np.ndarray]:
+    """Per object: (T, 4) estimated position and yaw at every frame (NaN until first seen),
+    as object_pose_node computes them from the images and the VIO camera poses."""
+    models = [MarkerModel.from_description(d) for d in described]
+    estimator, tracker = MarkerPoseEstimator(models), ObjectTracker(models)
+    T = len(cam_position)
+    out = {d["name"]: np.full((T, 4), np.nan) for d in described}
+    current: dict[str, np.ndarray] = {}
+    for t, image in enumerate(images):
+        for name, (p, q) in estimator.object_poses(image, K, cam_position[t],
+                                                   cam_quat[t]).items():
+            pos, quat = tracker.update(name, p, q)
+            current[name] = np.r_[pos, object_yaw(quat)]
+        for name, v in current.items():
+            out[name][t] = v
+    return out

@@ -1,0 +1,51 @@
+"""The physics environment's settings, shared by training (dynamics/env.py), the inference
+runner (dynamics/policy.py) and fine-tuning: kept apart from env.py so that the node-side
+inference path needs neither gymnasium nor the training code."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from ego_pose_ros.dynamics import reward as rw
+from ego_pose_ros.dynamics.failsafe import FailSafe
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    horizon: int = 90  # control steps per episode (3 s)
+    max_root_error_m: float = 0.5
+    # 150 Hz physics, 5 substeps per 30 Hz control step: measured to track as well as 450 Hz x 15
+    # (PD tracking of the true poses of 24 takes: 126 vs 119 falls, E_joint 0.589 vs 0.610 rad,
+    # E_root 1.88 vs 1.79) at 2.6x less cost; see docs/PERFORMANCE.md.
+    physics_hz: float = 150.0
+    substeps: int = 5
+    start_frames: tuple = ()  # draw the start among these frames only (empty: any frame)
+    # share of episodes that start from the kinematic pose of the frame (moving with the
+    # kinematic velocities, placed at the true root position and heading) instead of the
+    # ground truth: the state the test-time fail-safe resets to
+    kinematic_init_fraction: float = 0.0
+    # the kinematic root relative to the simulated one in the state (ObservationLayout)
+    root_target: bool = True
+    # the VIO camera against the simulated head camera in the state (ObservationLayout)
+    vio_head: bool = False
+    weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
+    # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
+    # from before it gets the default
+    failsafe: FailSafe = field(default_factory=FailSafe)
+    # egopose: the hinge angles its absolute action is centred on (EgoPose's a_ref, the mean
+    # training pose; empty: the zero pose, as checkpoints from before it were trained)
+    action_ref: tuple = ()
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "EnvConfig":
+        d = dict(d)
+        d["start_frames"] = tuple(d.get("start_frames", ()))
+        d["action_ref"] = tuple(d.get("action_ref", ()))
+        if "weights" in d:
+            d["weights"] = rw.RewardWeights(**d["weights"])
+        if isinstance(d.get("failsafe"), dict):
+            d["failsafe"] = FailSafe(**d["failsafe"])
+        return cls(**d)
