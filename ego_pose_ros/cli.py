@@ -137,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "and torque per action, beside PD tracking of the same targets.")
     _policy_on_split(p, "the shipped one", "test")
     p.add_argument("--takes", type=int, help="only the first K takes of the split")
+    p.add_argument("--split-key", default="split", choices=("split", "cross_subject_split"),
+                   help="the manifest's split: takes at random (default) or held-out "
+                        "subjects (give a policy and --kinematic trained on its train set)")
     p.add_argument("--targets", choices=("kinematic", "truth"), default="kinematic",
                    help="what the policy tracks: the regressor's VIO-placed poses among the "
                         "estimated objects (default, the method online), or the ground truth "

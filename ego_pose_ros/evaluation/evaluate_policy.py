@@ -40,11 +40,12 @@ TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "success", "fo
 def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
                     split: str = "test", kinematic: str | Path | None = None,
                     progress: bool = False, takes: int | None = None,
-                    targets: str = "kinematic") -> dict:
+                    targets: str = "kinematic", split_key: str = "split") -> dict:
     """The policy and PD tracking of the same targets over a split: as it runs online
     (``targets="kinematic"``: the regressor's VIO-placed poses, the marker estimator's
     objects), or tracking the ground truth among the objects where they truly are
-    (``"truth"``: what an imitation policy is scored on)."""
+    (``"truth"``: what an imitation policy is scored on). ``split_key``: the manifest's
+    split, ``cross_subject_split`` for the held-out subjects."""
 
     if targets not in TARGETS:
         raise ValueError(f"targets must be one of {TARGETS}, found {targets!r}")
@@ -56,8 +57,8 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
     runners = {"policy": trained,
                "zero_residual": PolicyRunner(None, layout, trained.env_config)}
     sel = None if split == "all" else split
-    paths = take_paths(data_dir, sel)
-    refs = reference_paths(data_dir, sel, kinematic, progress=progress)
+    paths = take_paths(data_dir, sel, split_key)
+    refs = reference_paths(data_dir, sel, kinematic, progress=progress, split_key=split_key)
     if takes:
         paths, refs = paths[:takes], refs[:takes]
     rows = {k: [] for k in runners}
@@ -78,7 +79,7 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
             entry[name] = row
         per_take.append(entry)
     return {**{k: aggregate_rows(v) for k, v in rows.items()},
-            "split": split, "targets": targets, "takes": per_take,
+            "split": split, "split_key": split_key, "targets": targets, "takes": per_take,
             "policy_checkpoint": str(policy or "shipped")}
 
 
@@ -89,7 +90,8 @@ def summary_json(result: dict) -> dict:
 
 
 def format_table(result: dict) -> str:
-    lines = [f"split {result['split']}: {result['policy']['overall']['takes']} takes, "
+    key = "" if result.get("split_key", "split") == "split" else f" of {result['split_key']}"
+    lines = [f"split {result['split']}{key}: {result['policy']['overall']['takes']} takes, "
              f"{result.get('targets', 'kinematic')} targets (resets: mean per take; success: "
              f"share of the takes with an interaction)",
              f"{'action':8s} {'method':14s} " + " ".join(f"{k:>15s}" for k in TABLE_KEYS)]

@@ -190,6 +190,18 @@ def test_an_imitation_policy_is_scored_tracking_the_truth(sample_data, tiny_poli
         evaluate_policy(sample_data, tiny_policy, "all", takes=1, targets="vio")
 
 
+def test_the_held_out_subjects_are_scored_with_the_cross_subject_split(sample_data, tiny_policy):
+    from ego_pose_ros.evaluation.evaluate_policy import evaluate_policy, format_table
+
+    # the samples: take_0002 (subject 02) is the one held-out subject's take
+    held_out = evaluate_policy(sample_data, tiny_policy, "test", targets="truth",
+                               split_key="cross_subject_split")
+    assert [t["id"] for t in held_out["takes"]] == ["take_0002"]
+    assert "split test of cross_subject_split: 1 takes" in format_table(held_out)
+    with pytest.raises(ValueError, match="no takes in split 'test' \\(split\\)"):
+        evaluate_policy(sample_data, tiny_policy, "test", targets="truth")  # all are train
+
+
 def test_the_failsafe_sweep_measures_each_setting(sample_data, sample_refs):
     from ego_pose_ros.evaluation.evaluate_policy import format_sweep, sweep_failsafe
 
