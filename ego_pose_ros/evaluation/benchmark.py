@@ -227,9 +227,11 @@ def _take_job(harness: Harness, job: tuple) -> dict:
     return harness.take(*job)
 
 
-def _selected_takes(data_dir: Path, config: BenchmarkConfig) -> tuple[list[Path], dict]:
-    """The takes of the split (of the actions asked for, at most ``takes``) and the
-    manifest's entry of every take by name; ValueError naming what is missing."""
+def _selected_takes(data_dir: Path, config: BenchmarkConfig
+                    ) -> tuple[str | None, list[Path], dict]:
+    """The split's selector (None for all), its takes (of the actions asked for, at most
+    ``takes``) and the manifest's entry of every take by name; ValueError naming what is
+    missing."""
     sel = None if config.split == "all" else config.split
     paths = take_paths(data_dir, sel, config.split_key)
     manifest = {t["path"]: t for t in load_manifest(data_dir)["takes"]}
@@ -243,7 +245,7 @@ def _selected_takes(data_dir: Path, config: BenchmarkConfig) -> tuple[list[Path]
     if not paths:
         raise ValueError(f"{data_dir}: no takes in split {config.split!r}"
                          + (f" of the actions {config.actions}" if config.actions else ""))
-    return paths, manifest
+    return sel, paths, manifest
 
 
 def _take_jobs(paths: list[Path], refs: list, seed_by_name: dict, manifest: dict,
@@ -308,8 +310,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     cross_run = _cross_subject_run(cross_subject) if cross_subject else None
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
-    paths, manifest = _selected_takes(data_dir, config)
-    sel = None if config.split == "all" else config.split
+    sel, paths, manifest = _selected_takes(data_dir, config)
     refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key)
     seed_refs = reference_paths(data_dir, sel, kinematic, split_key=config.split_key,
                                 anchor="none")

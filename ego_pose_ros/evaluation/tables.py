@@ -192,7 +192,7 @@ def format_results(result: dict) -> str:
               *_extra_table(single, actions), "", "## What the tables show", "",
               *checks(result), ""]
     if meta.get("finetune"):
-        f = meta["finetune"].get("ppo", meta["finetune"])  # nested since the configs are
+        f = meta["finetune"]["ppo"]
         lines += [f"Fine-tuning: {f['iterations']} PPO iterations or {f['max_minutes']} min per "
                   f"run, whichever comes first, {f['workers']} workers, "
                   f"{f['samples_per_iter']} samples per iteration, seed {f['seed']}."]
