@@ -287,9 +287,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=1.0,
                    help="playback rate (default 1.0); 0: as fast as the graph keeps up")
     p.add_argument("--policy", help="physics policy checkpoint (default: the shipped one)")
-    p.add_argument("--finetune", action="store_true",
-                   help="first fine-tune the policy on the recording (OUT/finetuned.pt), then "
-                        "run with it")
+    p.add_argument("--finetune", nargs="?", const="offline", choices=("offline", "online"),
+                   help="offline (--finetune alone): first fine-tune the policy on the "
+                        "recording (OUT/finetuned.pt), then run with it; online: the physics "
+                        "node adapts the policy while it runs (a worker process on a sliding "
+                        "window, no ground truth), scored beside the same replay without it "
+                        "(OUT/without_adaptation; metrics.json's adaptation)")
+    p.add_argument("--passes", type=int,
+                   help="play the recording this many times in a row, its stamps moved on "
+                        "(default 1; with --finetune online 10: a 60-second replay of a "
+                        "6-second sample)")
+    p.add_argument("--adapt-config",
+                   help="with --finetune online: the fine-tuning YAML of each adaptation "
+                        "round (default: the worker's own, dynamics/adaptation.py ONLINE)")
     p.add_argument("--no-video", action="store_true", help="skip estimate.mp4")
     p.add_argument("--live", action="store_true",
                    help="estimate from live input (a camera driver and a VIO node on camera/* "

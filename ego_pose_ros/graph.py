@@ -55,10 +55,13 @@ def format_value(value) -> str:
 
 
 def estimator(policy: str | Path | None = None, replay: bool = True,
-              objects: str | Path | None = None) -> list[NodeSpec]:
+              objects: str | Path | None = None,
+              adapt: bool | str | Path = False) -> list[NodeSpec]:
     """The four estimator nodes. ``policy``: the physics node's checkpoint (None: the
     shipped one); ``replay``: fed by bag_player's reliable link, not a live camera;
-    ``objects``: the object catalog (scene/catalog.py) for input without /take/info."""
+    ``objects``: the object catalog (scene/catalog.py) for input without /take/info;
+    ``adapt``: the physics node adapts its policy online (dynamics/online.py); a path: with
+    that fine-tuning YAML for each round."""
     out = []
     for name in ESTIMATOR:
         params: dict = {}
@@ -66,6 +69,10 @@ def estimator(policy: str | Path | None = None, replay: bool = True,
             params["reliable_input"] = True  # the player's replay link
         if name == "physics_policy_node" and policy:
             params["checkpoint"] = str(Path(policy).resolve())
+        if name == "physics_policy_node" and adapt:
+            params["adapt"] = True
+            if isinstance(adapt, (str, Path)):  # a fine-tuning YAML for each round
+                params["adapt_config"] = str(Path(adapt).resolve())
         if name in ("object_pose_node", "physics_policy_node") and objects:
             params["objects_file"] = str(Path(objects).resolve())
         out.append(NodeSpec(name, params))
@@ -79,15 +86,18 @@ def recorder(output: str | Path, record_features: bool = False) -> NodeSpec:
 
 def player(bag: str | Path, bag_topics: dict[str, str], rate: float = 1.0,
            in_flight: int = IN_FLIGHT, record: bool = False,
-           record_features: bool = False) -> NodeSpec:
+           record_features: bool = False, passes: int = 1) -> NodeSpec:
     """bag_player on the sensor topics of ``bag`` (``bag_topics``: its topics and types),
     waiting until the camera and VIO and every link of the estimator downstream have their
-    subscribers (and the recorder's, with ``record``); rate 0 paces it on the estimates."""
+    subscribers (and the recorder's, with ``record``); rate 0 paces it on the estimates;
+    ``passes``: the recording played that many times in a row (its stamps moved on)."""
     images = [t for t in (rec.IMAGE, rec.IMAGE_COMPRESSED) if t in bag_topics]
     inputs = [t for t in (*images, rec.CAMERA_INFO, rec.VIO, rec.TAKE_INFO) if t in bag_topics]
     params: dict = {}
     if rate == 0.0:
         params.update(pace_topic=PACE_TOPIC, max_in_flight=int(in_flight))
+    if passes != 1:
+        params["passes"] = int(passes)
     rf = int(record and record_features)
     # (the physics node subscribes /ego/kinematic/context with its joint states)
     downstream = {"/ego/flow": 1 + rf, "/ego/head/pose": 3 + int(record),
@@ -103,13 +113,15 @@ def player(bag: str | Path, bag_topics: dict[str, str], rate: float = 1.0,
 
 def graph(bag: str | Path | None = None, policy: str | Path | None = None, rate: float = 1.0,
           record: str | Path | None = None, record_features: bool = False,
-          in_flight: int = IN_FLIGHT, objects: str | Path | None = None) -> list[NodeSpec]:
+          in_flight: int = IN_FLIGHT, objects: str | Path | None = None,
+          adapt: bool | str | Path = False, passes: int = 1) -> list[NodeSpec]:
     """The whole graph: the recorder (with ``record``), the estimator, and the player (with
     ``bag``; none: live, the estimator on the sensor-data QoS of a camera driver and a VIO
-    node). ``objects``: the object catalog, where no /take/info describes the objects."""
+    node). ``objects``: the object catalog, where no /take/info describes the objects;
+    ``adapt``, ``passes``: see :func:`estimator` and :func:`player`."""
     out = [recorder(record, record_features)] if record else []
-    out += estimator(policy, replay=bag is not None, objects=objects)
+    out += estimator(policy, replay=bag is not None, objects=objects, adapt=adapt)
     if bag is not None:
         out.append(player(bag, rec.list_topics(bag), rate, in_flight, record is not None,
-                          record_features))
+                          record_features, passes))
     return out

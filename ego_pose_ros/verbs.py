@@ -47,7 +47,7 @@ def verb(handler):
 @verb
 def _inspect_motion(args: argparse.Namespace) -> int:
     from ego_pose_ros.humanoid.model import load_model
-    from ego_pose_ros.motion.retarget import RetargetConfig, load_motion
+    from ego_pose_ros.motion.retarget import RetargetConfig, format_report, load_motion
 
     if args.render and len(args.files) != 1:
         print("error: --render takes exactly one FILE", file=sys.stderr)
@@ -60,7 +60,7 @@ def _inspect_motion(args: argparse.Namespace) -> int:
         report = result.report()
         reports.append(report)
         if not args.json:
-            print(_format_report(report))
+            print(format_report(report))
         if args.render:
             from ego_pose_ros.evaluation.video import render_motion
 
@@ -75,22 +75,6 @@ def _inspect_motion(args: argparse.Namespace) -> int:
         print(f"{len(reports)} clips, FK error mean {sum(errors) / len(errors):.4f} cm, "
               f"worst {max(errors):.4f} cm")
     return 0
-
-
-def _format_report(r: dict) -> str:
-    lines = [
-        f"{r['file']}: {r['frames']} frames at {r['fps']:g} fps ({r['duration_s']:.2f} s), "
-        f"source {r['source_fps']:g} fps, frames {r['source_frames_kept'][0]}.."
-        f"{r['source_frames_kept'][1]} kept",
-        f"  FK error vs the BVH joints: mean {r['fk_error_cm']:.4f} cm, "
-        f"max {r['fk_error_max_cm']:.4f} cm; root raised {r['ground_offset_m']:+.3f} m "
-        "to put the lowest sole on the floor",
-        f"  defects: {len(r['defects'])}",
-    ]
-    for d in r["defects"]:
-        frames = f" {d['frames']}" if d["frames"] else ""
-        lines.append(f"    - {d['kind']}{frames}: {d['detail']} -> {d['action']}")
-    return "\n".join(lines)
 
 
 @verb
@@ -344,6 +328,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.live:
         return _run_live(args)
+    if args.finetune == "online":
+        return _run_online(args)
     try:
         policy = args.policy
         if args.finetune:
@@ -356,7 +342,8 @@ def _run(args: argparse.Namespace) -> int:
         result = run(args.bag, Path(args.out), args.rate, render=not args.no_video,
                      policy=policy, record_features=args.record_features,
                      namespace=args.namespace, domain=args.domain, objects=args.objects,
-                     video_size=parse_size(args.size), foxglove=args.foxglove)
+                     video_size=parse_size(args.size), foxglove=args.foxglove,
+                     passes=args.passes or 1)
     except KeyboardInterrupt:
         print("interrupted: every node was stopped", file=sys.stderr)
         return 130
@@ -364,6 +351,23 @@ def _run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}/estimate.mcap, {args.out}/metrics.json"
           + ("" if args.no_video else f", {args.out}/estimate.mp4"))
     return 0 if result["frames_out"] > 0 else 1
+
+
+@verb
+def _run_online(args: argparse.Namespace) -> int:
+    from ego_pose_ros.evaluation.adaptation import format_adaptation, run_online
+    from ego_pose_ros.evaluation.video import parse_size
+
+    try:
+        summary = run_online(args.bag, Path(args.out), args.rate, args.passes or 10,
+                             args.policy, not args.no_video, args.objects,
+                             parse_size(args.size), args.namespace, args.domain,
+                             args.foxglove, args.adapt_config)
+    except KeyboardInterrupt:
+        print("interrupted: every node was stopped", file=sys.stderr)
+        return 130
+    print(format_adaptation(summary, args.out))
+    return 0 if summary["frames_out"] > 0 else 1
 
 
 @verb

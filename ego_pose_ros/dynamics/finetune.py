@@ -55,8 +55,8 @@ from ego_pose_ros.dynamics.loop import TakeLoop, observe_all
 from ego_pose_ros.dynamics.ppo import PPOConfig, train_ppo
 from ego_pose_ros.dynamics.run_state import plain_values
 from ego_pose_ros.dynamics.reference import FPS, local_body_quats
-from ego_pose_ros.dynamics.reward import FT_TERMS, HEAD_TERMS
-from ego_pose_ros.dynamics.targets import MEASURED_LAMBDA_SCALE, RecordingTarget, build_target
+from ego_pose_ros.dynamics.reward import FT_TERMS, HEAD_TERMS, MEASURED_LAMBDA_SCALE
+from ego_pose_ros.dynamics.targets import RecordingTarget, build_target
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 
@@ -300,12 +300,14 @@ def finetune_env(target_path: str, pretrained_path: str, config: dict) -> Finetu
 
 def finetune(bag: str | Path, policy: str | Path | None, out: str | Path,
              config: FinetuneConfig = FinetuneConfig(), kinematic: str | Path | None = None,
-             log=print, target: RecordingTarget | None = None) -> dict:
+             log=print, target: RecordingTarget | None = None,
+             start: str | Path | None = None) -> dict:
     """Fine-tune ``policy`` (default: the shipped one) on the recording ``bag``; write
     ``out`` (a policy checkpoint ``ego_pose run --policy`` takes). ``target``: the
     recording's :func:`build_target` (or a data set take's :func:`target_from_reference`),
     where the caller already has it (the benchmark's ablation tunes one take several
-    times)."""
+    times). ``start``: a fine-tuned checkpoint of ``policy`` to go on from (online
+    adaptation's previous round); r_a's prior stays ``policy``."""
     policy = Path(policy or pol.DEFAULT_CHECKPOINT)
     pretrained = pol.load(policy)
     if pretrained["variant"] not in act.RESIDUAL_VARIANTS:
@@ -320,7 +322,7 @@ def finetune(bag: str | Path, policy: str | Path | None, out: str | Path,
         cfg_dict = plain_values(asdict(config))
         make_env = functools.partial(finetune_env, str(target_path), str(policy), cfg_dict)
         summary = train_ppo(make_env, out, config.training(pretrained), pretrained["env_config"],
-                            log=log, start_from=pretrained,
+                            log=log, start_from=pol.load(start) if start else pretrained,
                             meta={"finetuned_on": str(bag), "finetune": cfg_dict,
                                   "pretrained": str(policy)})
     return {k: v for k, v in summary.items() if k != "history"} | {

@@ -141,6 +141,13 @@ def load(path: str | Path, joint_names: tuple[str, ...] | None = None) -> dict:
     return payload
 
 
+def networks(payload: dict) -> tuple[NumpyMLP, Normaliser]:
+    """The policy mean and observation normaliser of a checkpoint's payload, for inference."""
+    return NumpyMLP(payload["policy"]), Normaliser(payload["obs_mean"].numpy().astype(float),
+                                                   payload["obs_var"].numpy().astype(float),
+                                                   float(payload.get("obs_clip", 5.0)))
+
+
 @dataclass
 class SimStep:
     qpos: np.ndarray  # (nq,) simulated humanoid, world
@@ -173,10 +180,7 @@ class PolicyRunner:
         else:
             self.variant = payload["variant"]
             self.obs_layout = obs_layout_from(payload)
-            self.mean = NumpyMLP(payload["policy"])
-            self.norm = Normaliser(payload["obs_mean"].numpy().astype(float),
-                                   payload["obs_var"].numpy().astype(float),
-                                   float(payload.get("obs_clip", 5.0)))
+            self.mean, self.norm = networks(payload)
         self.sim: SceneSim | None = None
         self._scenes: dict[tuple, SceneSim] = {}
         self.fall_resets = 0
@@ -185,6 +189,17 @@ class PolicyRunner:
         self.steps = 0
         self._kin_prev: np.ndarray | None = None
         self._camera_prev: np.ndarray | None = None  # the last frame's VIO camera position
+
+    def use_weights(self, mean: NumpyMLP, norm: Normaliser) -> None:
+        """Act with these networks from the next step on (online adaptation's new weights,
+        of this runner's variant and observation layout: :func:`networks`); the simulation
+        goes on as it is."""
+        if self.mean is None:
+            raise RuntimeError("a zero-residual runner has no policy to replace")
+        if norm.mean.shape != self.norm.mean.shape:
+            raise ValueError(f"expected weights for {self.norm.mean.shape[0]} observations, "
+                             f"found {norm.mean.shape[0]}")
+        self.mean, self.norm = mean, norm
 
     def reset_counts(self) -> None:
         """Zero the falls, fail-safe resets and root-force sums (a new take)."""

@@ -41,6 +41,15 @@ K_HEAD_ORIENTATION = 10.0  # fine-tuning's r_hq (rad^-2)
 K_HEAD_VELOCITY = 0.1  # fine-tuning's r_hv ((m/s)^-2)
 K_ACTION = 1.0  # fine-tuning's r_a: the policy's mean near the pretrained one's
 
+# lambda_t = exp(-k_lambda gap), gap = |h_lv_hat - h_lv|^2: the regressor's own head camera
+# linear velocity (camera frame, its integrated pose) against VIO's, (m/s)^2
+SEED_LAMBDA_SCALE = 0.1  # the seed's k_lambda, (s/m)^2
+# measured: `ego_pose finetune-lambda --data datasets/bench250 --split train` gives a median
+# gap of 0.041 (m/s)^2 over the 37,093 training frames (sit 0.022, push 0.036, walk 0.052,
+# avoid 0.054); k = ln 2 / 0.041 = 17 puts lambda_t at 0.5 on the median frame, 0.92 on the
+# 10th percentile and 0.05 on the 90th, where the seed's 0.1 gives 0.99 on average
+MEASURED_LAMBDA_SCALE = 17.0
+
 
 @dataclass(frozen=True)
 class RewardWeights:
@@ -123,6 +132,29 @@ def finetune_terms(head_pos, head_quat_wxyz, head_vel, local_quat, vio_pos, vio_
                                                                  kin_local_quat) ** 2))),
         "r_a": r_a,
     }
+
+
+def camera_velocity(pos: np.ndarray, mat: np.ndarray, fps: float) -> np.ndarray:
+    """Linear velocity (T, 3) of a camera track (positions (T, 3), rotation matrices
+    (T, 3, 3), world <- camera) in the camera frame, by central differences (np.gradient);
+    zero for a single frame."""
+    pos = np.asarray(pos, float)
+    v = np.gradient(pos, axis=0) * fps if len(pos) > 1 else np.zeros_like(pos)
+    return np.einsum("tji,tj->ti", np.asarray(mat, float), v)
+
+
+def velocity_gap(integrated_pos: np.ndarray, integrated_mat: np.ndarray,
+                 vio_linear_velocity: np.ndarray, fps: float) -> np.ndarray:
+    """(T,) lambda_t's gap |h_lv_hat - h_lv|^2: the head camera velocity (camera frame) of the
+    regressor's integrated pose (its head camera track) against VIO's, (m/s)^2."""
+    gap = np.asarray(vio_linear_velocity, float) - camera_velocity(integrated_pos,
+                                                                  integrated_mat, fps)
+    return np.sum(gap * gap, axis=1)
+
+
+def confidence(gap, scale: float = MEASURED_LAMBDA_SCALE):
+    """lambda_t = exp(-scale gap): 1 where the regressor's motion agrees with VIO's."""
+    return np.exp(-scale * np.asarray(gap, float))
 
 
 def finetune_total(terms: dict, weights: dict[str, float], lam: float | None) -> float:

@@ -15,6 +15,8 @@ import numpy as np
 from ego_pose_ros import recording as rec
 from ego_pose_ros.dataset.reader import read_take, take_paths, vio_at_images
 from ego_pose_ros.dataset.record import head_camera_track
+from ego_pose_ros.dynamics import reward as rw
+from ego_pose_ros.dynamics.reward import SEED_LAMBDA_SCALE
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, ground_truth_arrays, reference_paths
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
@@ -23,12 +25,6 @@ from ego_pose_ros.kinematic.flow import flow_sequence
 from ego_pose_ros.kinematic.infer import KinematicEstimator, MeanPoseReference, take_targets
 from ego_pose_ros.scene.markers import marker_tracks
 
-SEED_LAMBDA_SCALE = 0.1  # the seed's k_lambda, (s/m)^2
-# measured: `ego_pose finetune-lambda --data datasets/bench250 --split train` gives a median
-# gap of 0.041 (m/s)^2 over the 37,093 training frames (sit 0.022, push 0.036, walk 0.052,
-# avoid 0.054); k = ln 2 / 0.041 = 17 puts lambda_t at 0.5 on the median frame, 0.92 on the
-# 10th percentile and 0.05 on the 90th, where the seed's 0.1 gives 0.99 on average
-MEASURED_LAMBDA_SCALE = 17.0
 
 
 @dataclass
@@ -54,7 +50,7 @@ class RecordingTarget:
 
     def lam(self, scale: float = SEED_LAMBDA_SCALE) -> np.ndarray:
         """lambda_t of every frame (T,)."""
-        return np.exp(-scale * self.velocity_gap)
+        return rw.confidence(self.velocity_gap, scale)
 
     def save(self, path: Path) -> None:
         arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
@@ -72,19 +68,12 @@ class RecordingTarget:
         return cls(meta["take_id"], meta["objects"], tracks, **arrays)
 
 
-def camera_velocity(pos: np.ndarray, mat: np.ndarray, fps: float) -> np.ndarray:
-    """Linear velocity (T, 3) in the camera frame by central differences (np.gradient)."""
-    v = np.gradient(pos, axis=0) * fps if len(pos) > 1 else np.zeros_like(pos)
-    return np.einsum("tji,tj->ti", mat, v)
-
-
 def velocity_gap(model, layout: JointLayout, dead_reckoned_qpos: np.ndarray,
                  vio_linear_velocity: np.ndarray) -> np.ndarray:
     """(T,) |h_lv_hat - h_lv|^2: the head camera's linear velocity (camera frame) of the
-    regressor's dead-reckoned pose against VIO's."""
+    regressor's dead-reckoned pose against VIO's (reward.velocity_gap)."""
     pos, mat = head_camera_track(model, layout, dead_reckoned_qpos)
-    gap = vio_linear_velocity - camera_velocity(pos, mat, FPS)
-    return np.sum(gap * gap, axis=1)
+    return rw.velocity_gap(pos, mat, vio_linear_velocity, FPS)
 
 
 def build_target(bag: str | Path, kinematic: str | Path | None = None) -> RecordingTarget:

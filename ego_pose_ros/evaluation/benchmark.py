@@ -45,6 +45,7 @@ from ego_pose_ros.dynamics.policy import OURS_CHECKPOINT, PolicyRunner
 from ego_pose_ros.dynamics.reference import TakeReference, object_estimates, reference_paths
 from ego_pose_ros.dynamics.run_state import plain_values
 from ego_pose_ros.evaluation.bench import machine
+from ego_pose_ros.evaluation.finetune_curves import finetune_cost, write_curves
 from ego_pose_ros.evaluation.rows import ABLATION_ROWS, METHODS, aggregate_rows, method_row
 from ego_pose_ros.evaluation.strips import write_comparison
 from ego_pose_ros.evaluation.tables import format_results
@@ -339,6 +340,11 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
                     not config.finetune_enabled and path.name in first_of_action):
                 media += [str(p.relative_to(out)) for p in harness.media(path, ref_path)]
     result = _tables(entries, config, cross_run)
+    # what each fine-tuning cost, and the ablation takes' curves
+    variants = tuple(FINETUNE_VARIANTS) if config.finetune_enabled else ()
+    result["finetune_cost"] = finetune_cost(out, [e["id"] for e in entries], variants)
+    curves = [str(c.relative_to(out)) for e in entries if e["ablation"]
+              if (c := write_curves(out, e["id"], variants))]
     result["meta"] = {
         "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "data": str(data_dir), "split": config.split, "split_key": config.split_key,
@@ -346,7 +352,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
         "actions": list(config.actions) if config.actions else None,
         "ablation_takes": [e["id"] for e in entries if e["ablation"]],
         "cross_subject_takes": [e["id"] for e in entries if e["cross_subject_split"] == "test"],
-        "media": media,
+        "media": media, "finetune_curves": curves,
         "cross_subject_run": cross_run["meta"] | {"results": str(cross_subject)}
         if cross_run is not None else None,
         "finetune": plain_values(dataclasses.asdict(config.finetune))

@@ -58,6 +58,7 @@ def default_bag() -> Path:
         raise RunError(f"no shipped sample found ({SAMPLE} in the checkout or the install)")
     return path
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe")
+SCORED_ARRAYS = ("gt_qpos", "est_qpos", "stamps", "gt_rows")  # evaluate_run's, per frame
 
 
 def _prepare(out: Path, namespace: str | None, domain: int | None):
@@ -103,12 +104,14 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
               policy: str | None = None, in_flight: int = IN_FLIGHT,
               record_features: bool = False, namespace: str | None = None,
               domain: int | None = None, objects: str | Path | None = None,
-              foxglove: int | None = None, log=print) -> dict:
+              foxglove: int | None = None, log=print, adapt: bool | str = False,
+              passes: int = 1) -> dict:
     """``namespace``: every node of the graph in it (``--ros-args -r __ns:=NS``, their topic
     names being relative); ``domain``: the ROS_DOMAIN_ID (default: a private one per run),
     so that graphs in different namespaces can share one; ``foxglove``: serve the estimate
     live on a Foxglove WebSocket server on this loopback port (ros/foxglove_live.py; 0: any
-    free one)."""
+    free one); ``adapt``: the physics node adapts its policy online; ``passes``: the
+    recording played that many times in a row."""
     bag = Path(bag)
     topics = rec.list_topics(bag)  # a RecordingError names what is wrong with it
     images = [t for t in (rec.IMAGE, rec.IMAGE_COMPRESSED) if t in topics]
@@ -128,7 +131,7 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
     # the graph launch/estimator.launch.py starts too (ego_pose_ros/graph.py): the recorder
     # and the estimator first, the player once they are up
     *nodes, play = G.graph(bag, policy, rate, estimate_dir, record_features, in_flight,
-                           objects)
+                           objects, adapt, passes)
     try:
         for spec in nodes:
             graph.start(spec.name, *spec.ros_args())
@@ -166,6 +169,7 @@ def run_graph(bag: Path, out: Path, rate: float = 1.0, progress: bool = True,
         realtime_factor = (out_stamps[-1] - out_stamps[0]) / 1e9 / max(wall_span, 1e-9)
     extra = {"foxglove": {"url": live.url, "forwarded": forwarded}} if live is not None else {}
     return {**extra, "codes": codes, "diagnostics": diagnostics, "wall_s": wall,
+            "passes": passes,
             "frames_out_live": len(watch.outputs), "latency_ms": latency,
             "realtime_factor": realtime_factor, "cpu_s": cpu}
 
@@ -200,7 +204,8 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
               "latency_ms_p95": round(float(np.percentile(latency, 95)), 2) if latency.size
               else None}
     truth = rec.read_recording(bag, images=False)
-    result["frames_in"] = len(truth.image_stamps_ns)
+    passes = int(run.get("passes", 1))
+    result["frames_in"] = len(truth.image_stamps_ns) * passes
     if run.get("realtime_factor"):
         result["realtime_factor"] = round(run["realtime_factor"], 2)
     if run.get("cpu_s"):
@@ -212,7 +217,7 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     order = [truth.joint_names.index(n) for n in layout.joint_names]
     gt_all = layout.compose_qpos(truth.gt_root_position, truth.gt_root_quat_wxyz,
                                  truth.gt_joint_position[:, order])
-    index = {s: i for i, s in enumerate(truth.gt_stamps_ns.tolist())}
+    index = truth_index(truth.gt_stamps_ns, sorted(estimate), rec.time_range(bag), passes)
     stamps = [s for s in sorted(estimate) if s in index]
     if len(stamps) < 3:
         raise RunError(f"only {len(stamps)} of {result['frames_in']} frames were estimated: "
@@ -230,7 +235,23 @@ def evaluate_run(bag: Path, out: Path, run: dict) -> dict:
     result["metrics"] = table
     result["action"] = action
     result["gt_qpos"], result["est_qpos"], result["stamps"] = gt, est, stamps
+    result["gt_rows"] = [index[s] for s in stamps]  # each frame's row of the recording
     return result
+
+
+def truth_index(gt_stamps: np.ndarray, stamps: list[int], time_range: tuple[int, int],
+                passes: int = 1) -> dict[int, int]:
+    """Estimate stamp -> row of the ground truth: the same stamp, or in a replay of
+    ``passes`` passes (bag_player) the stamp less that pass's shift."""
+    rows = {s: i for i, s in enumerate(np.asarray(gt_stamps).tolist())}
+    period = rec.loop_period_ns(*time_range)
+    out = {}
+    for s in stamps:
+        for k in range(passes):
+            if s - k * period in rows:
+                out[s] = rows[s - k * period]
+                break
+    return out
 
 
 def format_metrics(result: dict) -> str:
@@ -255,10 +276,11 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
         policy: str | None = None, in_flight: int = IN_FLIGHT,
         record_features: bool = False, namespace: str | None = None,
         domain: int | None = None, objects: str | Path | None = None,
-        video_size: tuple[int, int] = VIDEO_SIZE, foxglove: int | None = None) -> dict:
+        video_size: tuple[int, int] = VIDEO_SIZE, foxglove: int | None = None,
+        passes: int = 1) -> dict:
     """``policy``: the physics node's checkpoint (None: the shipped one); ``record_features``:
-    also record /ego/flow and /ego/kinematic/context; ``namespace``, ``domain``: see
-    :func:`run_graph`."""
+    also record /ego/flow and /ego/kinematic/context; ``namespace``, ``domain``,
+    ``passes``: see :func:`run_graph`."""
     bag = Path(bag) if bag else default_bag()
     out = Path(out)
     if policy and not Path(policy).is_file():
@@ -267,9 +289,9 @@ def run(bag: Path | None, out: Path, rate: float, render: bool = True,
         load_catalog(objects)  # a CatalogError (a ValueError) says what is wrong, up front
     live = run_graph(bag, out, rate, policy=policy, in_flight=in_flight,
                      record_features=record_features, namespace=namespace, domain=domain,
-                     objects=objects, foxglove=foxglove)
+                     objects=objects, foxglove=foxglove, passes=passes)
     result = evaluate_run(bag, out, live)
-    summary = {k: v for k, v in result.items() if k not in ("gt_qpos", "est_qpos", "stamps")}
+    summary = {k: v for k, v in result.items() if k not in SCORED_ARRAYS}
     write_text_atomic(out / "metrics.json", json.dumps(summary.get("metrics", summary), indent=1))
     if render and "metrics" in result:
         render_comparison(out / "estimate.mp4", bag, result, video_size)

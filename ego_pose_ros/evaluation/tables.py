@@ -167,7 +167,28 @@ def _ablation_section(result: dict) -> list[str]:
         rows = ab[name]
         lines.append(f"| {label} | " + " | ".join(_fmt(rows[a][k]) for a in a_actions
                                                   for k in keys) + " |")
-    return lines + [""]
+    return lines + ["", *_cost_section(result)]
+
+
+def _cost_section(result: dict) -> list[str]:
+    """What one fine-tuning of each variant cost (its logs), and the ablation takes' curves."""
+    cost = result.get("finetune_cost") or {}
+    if not cost:
+        return []
+    lines = ["What one fine-tuning cost (mean per take, this machine) and how its reward and "
+             "the head camera's error against VIO moved from the first PPO iteration to the "
+             "last:", "",
+             "| fine-tuning | takes | minutes | samples | iterations | stopped on plateau | "
+             "reward | head error (m) |", "|" + " --- |" * 8]
+    for v, c in cost.items():
+        lines.append(f"| {v} | {c['takes']} | {c['minutes']:.2f} | {c['samples']:.0f} | "
+                     f"{c['iterations']:.1f} | {c['plateau']} | {c['reward_first']:.3f} -> "
+                     f"{c['reward_last']:.3f} | {c['head_error_m_first']:.3f} -> "
+                     f"{c['head_error_m_last']:.3f} |")
+    lines.append("")
+    for path in result["meta"].get("finetune_curves", []):
+        lines += [f"![{path}]({path})", ""]
+    return lines
 
 
 def format_results(result: dict) -> str:

@@ -111,15 +111,18 @@ def render_comparison(path: Path, bag: Path, result: dict,
         cam.distance, cam.elevation, cam.azimuth = 4.0, -20.0, 135.0
         with mujoco.Renderer(scene, height=height, width=width) as renderer:
             t0 = result["stamps"][0] if result["stamps"] else 0
-            for k, (stamp, est, gt) in enumerate(zip(result["stamps"], result["est_qpos"],
-                                                     result["gt_qpos"])):
+            # each frame's row of the recording (a replay of several passes repeats them)
+            rows = result.get("gt_rows") or [index[s] for s in result["stamps"]]
+            for k, (stamp, row, est, gt) in enumerate(zip(result["stamps"], rows,
+                                                          result["est_qpos"],
+                                                          result["gt_qpos"])):
                 images = []
                 for title, q in zip(titles, (est, gt)):
                     data.qpos[:len(q)] = q
                     for name, adr in layout_objects.free_qpos.items():
                         o = info.objects[name]
-                        data.qpos[adr:adr + 3] = o["position"][index[stamp]]
-                        data.qpos[adr + 3:adr + 7] = o["quat_wxyz"][index[stamp]]
+                        data.qpos[adr:adr + 3] = o["position"][row]
+                        data.qpos[adr + 3:adr + 7] = o["quat_wxyz"][row]
                     mujoco.mj_forward(scene, data)
                     # from the room's centre side, so that no wall is in between
                     cam.lookat[:] = [gt[0], gt[1], 0.9]

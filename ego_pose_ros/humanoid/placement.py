@@ -69,6 +69,17 @@ def _camera(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData,
     return scratch.site_xpos[site].copy(), float(np.arctan2(axis[1], axis[0]))
 
 
+def head_camera_pose(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData,
+                     q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Head camera position (3,) and orientation (4,: w x y z, world <- camera, ROS optical
+    axes) of a humanoid pose, by forward kinematics in ``scratch``."""
+    scratch.qpos[:layout.nq] = q
+    mujoco.mj_kinematics(model, scratch)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, scratch.site_xmat[layout.head_camera_site])
+    return scratch.site_xpos[layout.head_camera_site].copy(), quat
+
+
 def at_camera(layout: JointLayout, model: mujoco.MjModel, scratch: mujoco.MjData,
               q: np.ndarray, v: np.ndarray, cam_position: np.ndarray,
               cam_quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

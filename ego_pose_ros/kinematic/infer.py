@@ -48,6 +48,8 @@ class KinematicOutput:
     qvel: np.ndarray  # (nv,) velocities (root linear: world; root angular: heading frame)
     state: np.ndarray  # (D,) the kinematic state z_bar_t
     phi: np.ndarray  # (hidden,) visual context
+    integrated: np.ndarray | None = None  # (nq,) the pose on the regressor's own integrated
+    # root, before any placement on the camera (lambda_t's head velocity comes from it)
 
 
 class KinematicEstimator:
@@ -118,10 +120,11 @@ class KinematicEstimator:
         self._xy = self._xy + np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]]) / self.fps
         self._yaw += state[self.sl.angvel.start + 2] / self.fps
         qvel = self._qvel(state, qpos)
+        integrated = qpos
         if camera is not None:
             qpos, qvel = at_camera(self.layout, self.model, self._scratch, qpos, qvel,
                                    np.asarray(camera[0], float), np.asarray(camera[1], float))
-        return KinematicOutput(qpos, qvel, state, phi[0, 0].numpy())
+        return KinematicOutput(qpos, qvel, state, phi[0, 0].numpy(), integrated)
 
     def _qvel(self, state: np.ndarray, qpos: np.ndarray) -> np.ndarray:
         yaw = float(heading(self.layout.root_quat(qpos)))

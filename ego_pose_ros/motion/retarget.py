@@ -288,3 +288,20 @@ def load_motion(path: str | Path, model: mujoco.MjModel | None = None,
                 config: RetargetConfig = RetargetConfig()) -> RetargetResult:
     """Read, validate and retarget a BVH file."""
     return retarget_clip(read_bvh(path), model, config)
+
+
+def format_report(r: dict) -> str:
+    """A clip's :meth:`RetargetResult.report` as `ego_pose inspect-motion` prints it."""
+    lines = [
+        f"{r['file']}: {r['frames']} frames at {r['fps']:g} fps ({r['duration_s']:.2f} s), "
+        f"source {r['source_fps']:g} fps, frames {r['source_frames_kept'][0]}.."
+        f"{r['source_frames_kept'][1]} kept",
+        f"  FK error vs the BVH joints: mean {r['fk_error_cm']:.4f} cm, "
+        f"max {r['fk_error_max_cm']:.4f} cm; root raised {r['ground_offset_m']:+.3f} m "
+        "to put the lowest sole on the floor",
+        f"  defects: {len(r['defects'])}",
+    ]
+    for d in r["defects"]:
+        frames = f" {d['frames']}" if d["frames"] else ""
+        lines.append(f"    - {d['kind']}{frames}: {d['detail']} -> {d['action']}")
+    return "\n".join(lines)

@@ -18,6 +18,8 @@ Parameters:
   loop (bool, false)            start again at the end, each pass's header stamps (and
                                 /clock) moved on by the recording's length and one frame, so
                                 that time keeps going forward for the nodes downstream
+  passes (int, 1)               without loop: play this many passes so, then stop (a
+                                60-second replay of a 6-second sample: 10)
   verify (bool, true)           read the whole recording once before playing: a damaged one
                                 is refused (exit 2, where the damage starts) before anything
                                 is published, instead of stopping half-way
@@ -44,7 +46,7 @@ __ns:=/wearer1`` plays into /wearer1/camera/image_raw), as every node of the pac
 topics, so that a graph pushed into a namespace stays whole. /clock stays global.
 
 Publishes: the recording's topics; /clock. The node exits with code 0 when the recording has
-played (never with loop), 2 when the recording cannot be read.
+played (its passes; never with loop), 2 when the recording cannot be read.
 """
 
 from __future__ import annotations
@@ -60,15 +62,14 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rosgraph_msgs.msg import Clock
 
-from ego_pose_ros.recording import (cdr_header_stamp, check_complete, has_header, open_reader,
-                                    with_header_stamp)
+from ego_pose_ros.recording import (cdr_header_stamp, check_complete, has_header, loop_period_ns,
+                                    open_reader, with_header_stamp)
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.node import PipelineNode, message_class, relative
 from ego_pose_ros.ros.params import declare
 from ego_pose_ros.ros.spin import PipelineExecutor
 
 IMAGE_TOPICS = ("/camera/image_raw", "/camera/image_raw/compressed")
-LOOP_GAP_NS = 33_333_333  # one frame at 30 Hz between a pass's end and the next one's start
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,7 @@ class Params:
     bag: str = ""
     rate: float = 1.0
     loop: bool = False
+    passes: int = 1
     start_offset: float = 0.0
     topics: str = ""
     publish_clock: bool = True
@@ -98,6 +100,8 @@ class Params:
             return f"start_offset must be >= 0.0 s, found {self.start_offset}"
         if self.max_in_flight < 1:
             return f"max_in_flight must be >= 1, found {self.max_in_flight}"
+        if self.passes < 1:
+            return f"passes must be >= 1, found {self.passes}"
         return None
 
 
@@ -184,7 +188,7 @@ class BagPlayer(PipelineNode):
 
     def play_once(self) -> None:
         start_ns = self.reader.start_time + int(self.params.start_offset * 1e9)
-        shift = self.passes * (self.reader.end_time - 1 - start_ns + LOOP_GAP_NS)
+        shift = self.passes * loop_period_ns(start_ns, self.reader.end_time)
         self.passes += 1
         wall0 = time.perf_counter()
         skip = getattr(self, "latched_done", set())
@@ -236,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
                                f"{node.params.rate or 'as fast as possible'}")
         while True:
             node.play_once()
-            if not node.params.loop:
+            if not node.params.loop and node.passes >= node.params.passes:
                 break
         node.flush()
         node.get_logger().info(f"played {node.played} messages")

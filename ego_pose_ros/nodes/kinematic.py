@@ -13,6 +13,9 @@ Publishes, stamped with the flow's (= the image's) stamp  [reliable]:
       velocities, rad/s, in the humanoid's order)
   /ego/kinematic/root (geometry_msgs/PoseStamped: pelvis pose, world)
   /ego/kinematic/context (sensor_msgs/Image 32FC1, 1 x D: the visual context phi_t)
+  /ego/kinematic/head_integrated (geometry_msgs/PoseStamped, world: the head camera of the
+      pose on the regressor's own integrated root, before placement on VIO; its motion
+      against VIO's is lambda_t, the confidence physics_policy_node publishes)
   /diagnostics
 Parameters:
   checkpoint (string, "")  the regressor checkpoint; empty: the shipped one
@@ -29,6 +32,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 import torch
 from geometry_msgs.msg import PoseStamped
@@ -36,6 +40,7 @@ from sensor_msgs.msg import Image, JointState
 
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.humanoid.placement import head_camera_pose
 from ego_pose_ros.kinematic.infer import ANCHORS, KinematicEstimator, MeanPoseReference
 from ego_pose_ros.ros import convert, qos
 from ego_pose_ros.ros.diagnostics import WARN, Diagnostics
@@ -84,6 +89,10 @@ class KinematicNode(PipelineNode):
                                                 qos.PIPELINE)
         self.root_pub = self.create_publisher(PoseStamped, "ego/kinematic/root", qos.PIPELINE)
         self.context_pub = self.create_publisher(Image, "ego/kinematic/context", qos.PIPELINE)
+        self.head_pub = self.create_publisher(PoseStamped, "ego/kinematic/head_integrated",
+                                              qos.PIPELINE)
+        self.scratch = mujoco.MjData(model)
+        self.model = model
         self.create_subscription(Image, "ego/flow", self.on_flow, qos.PIPELINE)
         # the head pose places every frame (vio), or only the start (none: the subscription
         # goes once it has one)
@@ -177,6 +186,8 @@ class KinematicNode(PipelineNode):
         self.root_pub.publish(convert.pose_stamped(L.root_pos(out.qpos), L.root_quat(out.qpos),
                                                    stamp, "world"))
         self.context_pub.publish(convert.array_to_float_image(out.phi[None], stamp, ""))
+        head = head_camera_pose(L, self.model, self.scratch, out.integrated)
+        self.head_pub.publish(convert.pose_stamped(*head, stamp, "world"))
         self.counts["published"] += 1
         self.diag.values.update(self.counts)
 

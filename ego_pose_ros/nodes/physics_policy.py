@@ -6,6 +6,8 @@ Subscribes  [reliable]:
   /ego/objects/<name>/pose (object_pose_node): where the objects are
   /ego/head/pose (camera_vio_node): the VIO camera pose of each frame, which the fail-safe
       checks the simulated head camera against
+  /ego/kinematic/head_integrated (kinematic_node): the head camera of the regressor's own
+      integrated pose, for the confidence
   /take/info (std_msgs/String, transient-local): the objects' shapes
 Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
   /ego/pose/joint_states (sensor_msgs/JointState: hinge angles, rad; velocities, rad/s)
@@ -13,14 +15,28 @@ Publishes, stamped with the kinematic pose's (= the image's) stamp  [reliable]:
   /ego/pose/bodies (geometry_msgs/PoseArray: every humanoid body, world, humanoid order)
   /ego/pose/skeleton (visualization_msgs/MarkerArray: joints and bones, for RViz/Foxglove)
   /ego/sim/objects/<name>/pose (geometry_msgs/PoseStamped: the simulated objects)
+  /ego/pose/confidence (geometry_msgs/Vector3Stamped, per frame: x = lambda_t in [0, 1],
+      exp(-lambda_scale y), how far the regressor's motion agrees with VIO's (1: fully);
+      y = its gap |h_lv_hat - h_lv|^2 ((m/s)^2: the integrated head camera's linear velocity
+      against VIO's, camera frame, backward differences); z = the simulated head camera's
+      distance from VIO (m))
   /diagnostics (mode, checkpoint, fall resets, fail-safe resets, the mean residual root force
-      and torque per frame (ours_rfc checkpoints; 0 otherwise), step time)
+      and torque per frame (ours_rfc checkpoints; 0 otherwise), step time, lambda_t; with
+      adapt: windows handed over, rounds taken in, the worker's state)
 Parameters:
   mode (string, "policy")  policy: the residual policy of ``checkpoint`` on the kinematic pose;
       zero_residual: plain PD tracking of the kinematic pose (the baseline)
   checkpoint (string, "")  policy checkpoint; empty: the shipped one
   objects_file (string, "")  the object catalog (YAML, scene/catalog.py), for live input
       without /take/info: the objects' shapes from the start
+  lambda_scale (double, 17.0)  k_lambda of the confidence (dynamics/reward.py)
+  adapt (bool, false)  online adaptation (dynamics/online.py): a worker process fine-tunes a
+      copy of the policy on the last adapt_window_s seconds of frames (VIO and images only,
+      no ground truth), a new window every adapt_every_s seconds, and the node swaps the new
+      weights in between frames, never waiting on it
+  adapt_window_s (double, 10.0), adapt_every_s (double, 2.0)
+  adapt_config (string, "")  a fine-tuning YAML for each round (FinetuneConfig); empty: the
+      worker's own (dynamics/adaptation.py, ONLINE)
 Per kinematic frame: one control step of the simulation (dynamics/policy.py, PolicyRunner).
 Objects enter the simulation when the estimator first sees them, by the rule of scoring and
 fine-tuning (dynamics/objects.py, ObjectPlacer): a box where it was first seen, a chair or an
@@ -38,12 +54,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Vector3, Vector3Stamped
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ego_pose_ros.dynamics.objects import ObjectPlacer
+from ego_pose_ros.dynamics.online import (AdaptSettings, Confidence, Frame, OnlineAdaptation,
+                                          Pairing)
+from ego_pose_ros.dynamics.reward import MEASURED_LAMBDA_SCALE
 from ego_pose_ros.dynamics.policy import DEFAULT_CHECKPOINT, PolicyRunner
 from ego_pose_ros.geometry import object_yaw
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -65,10 +84,24 @@ class Params:
     mode: str = "policy"
     checkpoint: str = ""
     objects_file: str = ""
+    lambda_scale: float = MEASURED_LAMBDA_SCALE
+    adapt: bool = False
+    adapt_window_s: float = 10.0
+    adapt_every_s: float = 2.0
+    adapt_config: str = ""
+
+    def adapt_settings(self) -> AdaptSettings:
+        return AdaptSettings(self.adapt_window_s, self.adapt_every_s, config=self.adapt_config)
 
     def validate(self) -> str | None:
         if self.mode not in MODES:
             return f"mode must be one of {MODES}, found {self.mode!r}"
+        if self.lambda_scale < 0:
+            return f"lambda_scale must be >= 0, found {self.lambda_scale}"
+        if self.adapt and self.mode != "policy":
+            return "adapt needs mode policy (a policy to fine-tune)"
+        if self.adapt:
+            return self.adapt_settings().validate()
         if self.checkpoint and not Path(self.checkpoint).is_file():
             return f"no such policy checkpoint: checkpoint {self.checkpoint!r}"
         if self.objects_file and not Path(self.objects_file).is_file():
@@ -97,6 +130,15 @@ class PhysicsPolicyNode(PipelineNode):
         self.roots: dict[int, tuple] = {}
         self.contexts: dict[int, np.ndarray] = {}
         self.heads: dict[int, tuple] = {}  # stamp -> VIO camera pose
+        self.integrated: dict[int, tuple] = {}  # stamp -> the integrated head camera pose
+        self.awaiting: dict[int, tuple] = {}  # stamp -> a stepped frame without it yet
+        self.pairing = Pairing(PENDING)
+        self.confidence = Confidence(self.params.lambda_scale)
+        self.estimates: dict[str, np.ndarray] = {}  # name -> latest (position, yaw)
+        self.adaptation = (OnlineAdaptation(self.checkpoint, [], self.params.adapt_settings(),
+                                            log=self.get_logger().warning)
+                           if self.params.adapt else None)
+        self.adapted_round = 0
         self.frames = 0
         self.step_ms: list[float] = []
         self.diag = Diagnostics(self)
@@ -108,6 +150,8 @@ class PhysicsPolicyNode(PipelineNode):
         self.bodies_pub = self.create_publisher(PoseArray, "ego/pose/bodies", qos.PIPELINE)
         self.skeleton_pub = self.create_publisher(MarkerArray, "ego/pose/skeleton",
                                                   qos.PIPELINE)
+        self.confidence_pub = self.create_publisher(Vector3Stamped, "ego/pose/confidence",
+                                                    qos.PIPELINE)
         self.sim_object_pubs: dict[str, object] = {}
         self.object_subs: dict[str, object] = {}  # while each object's estimates are used
         self.create_subscription(JointState, "ego/kinematic/joint_states", self.on_joints,
@@ -117,6 +161,8 @@ class PhysicsPolicyNode(PipelineNode):
             self.create_subscription(Image, "ego/kinematic/context", self.on_context,
                                      qos.PIPELINE)
         self.create_subscription(PoseStamped, "ego/head/pose", self.on_head, qos.PIPELINE)
+        self.create_subscription(PoseStamped, "ego/kinematic/head_integrated",
+                                 self.on_integrated, qos.PIPELINE)
         self.create_subscription(String, "take/info", self.on_info, qos.LATCHED)
         if self.params.objects_file:  # a CatalogError stops the node (exit 2) naming why
             self.set_objects(load_catalog(self.params.objects_file))
@@ -151,6 +197,8 @@ class PhysicsPolicyNode(PipelineNode):
                                                  **d}) for d in described]
         self.objects = objects
         self.placer = ObjectPlacer(objects)
+        if self.adaptation is not None:
+            self.adaptation.objects = [o.describe() for o in objects]
         for obj in self.objects:
             self.object_subs[obj.name] = self.create_subscription(
                 PoseStamped, f"ego/objects/{obj.name}/pose",
@@ -166,7 +214,9 @@ class PhysicsPolicyNode(PipelineNode):
         except convert.ConversionError as exc:
             self._malformed(f"pose of {name}", exc)
             return
-        self.placer.observe(name, pos, object_yaw(quat))
+        yaw = object_yaw(quat)
+        self.estimates[name] = np.r_[pos, yaw]
+        self.placer.observe(name, pos, yaw)
         if not self.placer.wants(name) and name in self.object_subs:
             self.destroy_subscription(self.object_subs.pop(name))  # later ones are not used
 
@@ -179,6 +229,17 @@ class PhysicsPolicyNode(PipelineNode):
         self.heads[convert.stamp_to_ns(msg.header.stamp)] = pose
         while len(self.heads) > PENDING:
             self.heads.pop(min(self.heads))
+
+    def on_integrated(self, msg: PoseStamped) -> None:
+        try:
+            pose = convert.pose_to_arrays(msg.pose)
+        except convert.ConversionError as exc:
+            self._malformed("integrated head pose", exc)
+            return
+        self.integrated[convert.stamp_to_ns(msg.header.stamp)] = pose
+        while len(self.integrated) > PENDING:
+            self.integrated.pop(min(self.integrated))
+        self.confide()
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -222,7 +283,11 @@ class PhysicsPolicyNode(PipelineNode):
             camera = self.heads.pop(s, None)
             for old in [h for h in self.heads if h < s]:
                 del self.heads[old]
-            self.step(s, self.layout.compose_qpos(pos, quat, angles), velocities, phi, camera)
+            q_bar = self.layout.compose_qpos(pos, quat, angles)
+            self.step(s, q_bar, velocities, phi, camera)
+            head = self.runner.sim.data.site_xpos[self.layout.head_camera_site].copy()
+            self.awaiting[s] = (q_bar, velocities, phi, camera, head)
+            self.confide()
         for d in (self.joints, self.roots, self.contexts):
             while len(d) > PENDING:
                 d.pop(min(d))
@@ -232,6 +297,8 @@ class PhysicsPolicyNode(PipelineNode):
              camera=None) -> None:
         """One frame; ``camera``: the frame's VIO camera pose, None if it has not come."""
         t0 = time.perf_counter()
+        if self.adaptation is not None:
+            self.take_adapted()
         objects = self.placer.objects(q_bar[:2])
         if not self.started:
             # moving with the kinematic hinge velocities (the root's need a second frame)
@@ -251,6 +318,39 @@ class PhysicsPolicyNode(PipelineNode):
                                  "root_force_N_mean": round(self.runner.mean_force_N, 2),
                                  "root_torque_Nm_mean": round(self.runner.mean_torque_Nm, 2),
                                  "step_ms_p50": round(float(np.median(self.step_ms[-300:])), 3)})
+
+    def confide(self) -> None:
+        """The stepped frames whose integrated head pose has come (before or after the
+        frame's kinematic pose): their confidence and records, in stamp order."""
+        for s, frame, integrated in self.pairing.ready(self.awaiting, self.integrated):
+            q_bar, joint_vel, phi, camera, head = frame
+            value = self.confidence.update(stamp=s, camera=camera, integrated=integrated)
+            if value is not None:
+                lam, gap = value
+                self.confidence_pub.publish(Vector3Stamped(
+                    header=convert.header(s, "world"),
+                    vector=Vector3(x=lam, y=gap, z=float(np.linalg.norm(head - camera[0])))))
+                self.diag.values["lambda_t"] = round(lam, 3)
+            if self.adaptation is not None and camera is not None and phi is not None:
+                self.adaptation.record(Frame(s, q_bar, np.asarray(joint_vel, float).copy(),
+                                             np.asarray(phi, float).copy(), camera,
+                                             integrated, dict(self.estimates)))
+                self.diag.values.update(self.adaptation.status)
+
+    def take_adapted(self) -> None:
+        """The worker's newest weights, if it has published any since the last frame."""
+        new = self.adaptation.take(self.adapted_round)
+        if new is not None:
+            self.runner.use_weights(new.mean, new.norm)
+            self.adapted_round = new.round
+            self.get_logger().info(f"adaptation round {new.round} in use ({new.status})")
+
+    def close(self) -> None:
+        if self.adaptation is not None:
+            tail = self.adaptation.close()
+            if tail:
+                self.get_logger().info(f"adaptation worker log:\n{tail}")
+            self.adaptation = None
 
     # -- outputs -----------------------------------------------------------------------
     def publish(self, stamp: int, pos: np.ndarray, quat: np.ndarray) -> None:
@@ -286,7 +386,8 @@ class PhysicsPolicyNode(PipelineNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return spin_node(PhysicsPolicyNode, "physics_policy_node", argv)
+    return spin_node(PhysicsPolicyNode, "physics_policy_node", argv,
+                     on_stop=PhysicsPolicyNode.close)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,8 @@ from ego_pose_ros.recording.cdr import (  # noqa: F401
     FAST_DDS_TRAILING_BYTES, _typestore, cdr_header_stamp, deserialize, has_header,
     with_header_stamp)
 from ego_pose_ros.recording.reader import (  # noqa: F401
-    Recording, check_complete, iter_images, iter_messages, list_topics, open_reader, read_recording)
+    LOOP_GAP_NS, Recording, check_complete, iter_images, iter_messages, list_topics, loop_period_ns,
+    open_reader, read_recording, time_range)
 from ego_pose_ros.recording.topics import (  # noqa: F401
     BAG_VERSION, CAMERA_FRAME, CAMERA_INFO, CAMERA_INFO_MSG, COMPRESSED_FORMATS,
     COMPRESSED_IMAGE_MSG, GT_HEAD, GT_JOINTS, GT_OBJECTS_PREFIX, GT_ROOT, IMAGE,

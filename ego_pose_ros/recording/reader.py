@@ -82,6 +82,21 @@ def check_complete(path: str | Path) -> int:
     return count
 
 
+LOOP_GAP_NS = 33_333_333  # a replay's pause between one pass's end and the next one's start
+
+
+def loop_period_ns(start_ns: int, end_ns: int) -> int:
+    """How far each pass of a looped replay moves the stamps on: the recording's length
+    (``start_ns`` to its last message at ``end_ns - 1``, rosbags' end time) and one frame."""
+    return int(end_ns) - 1 - int(start_ns) + LOOP_GAP_NS
+
+
+def time_range(path: str | Path) -> tuple[int, int]:
+    """The recording's (start, end) log times, ns, as rosbags reports them."""
+    with open_reader(Path(path)) as reader:
+        return int(reader.start_time), int(reader.end_time)
+
+
 def list_topics(path: str | Path) -> dict[str, str]:
     """The recording's topics and their message types (``topic -> msgtype``)."""
     path = Path(path)

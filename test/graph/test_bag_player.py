@@ -117,6 +117,24 @@ def test_reliable_sensors_reach_a_reliable_subscriber_completely():
     assert qos.for_topic("/camera/image_raw") is qos.SENSOR
 
 
+def test_passes_plays_the_recording_that_many_times_and_stops():
+    domain = 19
+    got = []
+    with graph.Listener(domain) as listener:
+        listener.subscribe(PoseStamped, "/gt/root", got.append, qos.RELIABLE)
+        proc = start(domain, "-p", f"bag:={SAMPLE}", "-p", "rate:=8.0", "-p", "passes:=2",
+                     "-p", "topics:=/gt/root", "-p", "wait_for_subscribers:=/gt/root",
+                     "-p", "reliable_sensors:=true")
+        try:
+            listener.spin_until(lambda: proc.poll() is not None, 60, "two passes, then exit")
+            listener.spin_until(lambda: len(got) >= 2 * FRAMES, 5, "every message of both")
+        finally:
+            code, err = graph.stop(proc)
+    assert code == 0, err
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
+    assert len(stamps) == 2 * FRAMES and stamps == sorted(set(stamps))
+
+
 def test_a_loop_moves_each_pass_on_in_time():
     """loop: every pass after the first has its header stamps and /clock moved on by the
     recording's length and one frame, so that the stamps keep rising across passes."""

@@ -58,7 +58,8 @@ def launched(module, **args) -> list[dict]:
     description = module.generate_launch_description()
     actions = description.args[0]
     declared = {a.args[0]: a.kwargs["default_value"] for a in actions[:-1]}
-    assert set(declared) == {"bag", "namespace", "policy", "rate", "record", "objects"}
+    assert set(declared) == {"bag", "namespace", "policy", "rate", "record", "objects",
+                             "adapt", "passes"}
     context = {**declared, **args}
     return [n.kwargs for n in actions[-1].kwargs["function"](context)]
 

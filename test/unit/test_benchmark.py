@@ -79,6 +79,18 @@ def test_every_method_and_table_has_its_numbers(evaluated):
                              "media/take_0001_push.jpg", "media/take_0001_push.mp4"]
     assert all((out / m).stat().st_size > 1000 for m in media)
     assert "(media/take_0000_sit.jpg)" in text
+    # what each fine-tuning cost, from its log, and a curve per ablation take
+    cost = on_disk["finetune_cost"]
+    assert set(cost) == set(B.FINETUNE_VARIANTS) and cost["full_lambda"]["takes"] == 2
+    log = json.loads((out / "finetuned" / "take_0000" / "head_only.train.json").read_text())
+    assert cost["head_only"]["takes"] == 2 and cost["head_only"]["iterations"] >= 1
+    assert cost["head_only"]["samples"] >= sum(h["samples"] for h in log["history"]) / 2
+    assert 0.0 < cost["head_only"]["minutes"] < 10.0
+    assert 0.0 <= cost["full_lambda"]["head_error_m_last"] < 1.0
+    curves = on_disk["meta"]["finetune_curves"]
+    assert curves == ["media/take_0000_finetune.png", "media/take_0001_finetune.png"]
+    assert all((out / c).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for c in curves)
+    assert "| head_only | 2 |" in text and "(media/take_0001_finetune.png)" in text
 
 
 def test_a_rerun_reuses_the_fine_tuned_checkpoints(evaluated, sample_data):
@@ -86,7 +98,7 @@ def test_a_rerun_reuses_the_fine_tuned_checkpoints(evaluated, sample_data):
     ckpts = sorted((out / "finetuned").rglob("*.pt"))
     assert len(ckpts) == 2 * len(B.FINETUNE_VARIANTS)
     stamps = [p.stat().st_mtime_ns for p in ckpts]
-    media = sorted((out / "media").iterdir())
+    media = sorted(p for p in (out / "media").iterdir() if p.suffix in (".mp4", ".jpg"))
     media_stamps = [p.stat().st_mtime_ns for p in media]
     again = B.evaluate_benchmark(sample_data, out, B.BenchmarkConfig(
         split="all", takes=2, finetune=TINY), log=lambda *_: None)  # the same two takes
