@@ -149,6 +149,15 @@ def main(argv: list[str] | None = None) -> int:
     os.nice(max(args.nice, 0))
     model = load_model()
     layout = JointLayout.from_model(model)
+    try:
+        _rounds(folder, policy, config, model, layout)
+    except KeyboardInterrupt:  # the graph's Ctrl-C reaches the node's process group
+        pass
+    return 0
+
+
+def _rounds(folder: Path, policy: Path, config: ft.FinetuneConfig, model, layout) -> None:
+    """Round after round until the node closes standard input, dies, or removes ``folder``."""
     k, parent = 0, os.getppid()
     while folder.is_dir() and os.getppid() == parent and not _stdin_closed(0.1):
         try:
@@ -160,7 +169,6 @@ def main(argv: list[str] | None = None) -> int:
                 write_text_atomic(folder / STATUS, json.dumps(done))
         if done is not None:
             k += 1
-    return 0
 
 
 if __name__ == "__main__":
