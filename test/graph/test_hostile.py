@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CompressedImage, Image, JointState
 
@@ -93,7 +94,6 @@ def test_camera_vio_node_skips_hostile_input_and_goes_on():
     domain = 69
     heads, diag = {}, {}
     from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseStamped
 
     def on_diag(m):
         for s in m.status:
@@ -220,7 +220,14 @@ def test_take_info_and_joint_states_that_do_not_parse(node_name):
                 listener.spin_until(lambda: joints_pub.get_subscription_count() > 0, 30,
                                     "the joint-state subscription")
                 joints_pub.publish(JointState(name=names, position=[0.0] * (len(names) - 1)))
-                bad += 1
+                head_pub = node.create_publisher(PoseStamped, "/ego/kinematic/head_integrated",
+                                                 qos.PIPELINE)
+                listener.spin_until(lambda: head_pub.get_subscription_count() > 0, 30,
+                                    "the integrated head subscription")
+                zero = PoseStamped()
+                zero.pose.orientation.w = 0.0  # a zero quaternion
+                head_pub.publish(zero)
+                bad += 2
             listener.spin_until(lambda: int(diag.get("malformed", 0)) >= bad
                                 or proc.poll() is not None, 30, "the malformed count")
             info_pub.publish(String(data=json.dumps(info)))
@@ -239,6 +246,8 @@ def test_take_info_and_joint_states_that_do_not_parse(node_name):
     if node_name == "physics_policy_node":
         assert (f"JointState has {len(names)} names and {len(names) - 1} positions"
                 in err), err[-2000:]
+        assert ("skipping a malformed integrated head pose: expected a unit quaternion, "
+                "found norm 0.000") in err, err[-2000:]
 
 
 def test_a_recording_damaged_mid_file_is_refused_before_anything_plays(tmp_path):
