@@ -223,6 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fine-tuning ablation on the first N takes of each action (default 1)")
     p.add_argument("--no-finetune", action="store_true",
                    help="skip fine-tuning (no ours_finetuned row, no ablation)")
+    p.add_argument("--no-media", action="store_true",
+                   help="no side-by-side videos and strips (the fine-tuning curves are drawn)")
     _add_ray(p, "fine-tune and score the takes on Ray actors")
     p.add_argument("--ray-workers", type=int,
                    help="with --ray: actors (default: one per CPU of the cluster)")

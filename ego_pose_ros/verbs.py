@@ -298,7 +298,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     config = BenchmarkConfig(split=args.split, split_key=args.split_key, takes=args.takes,
                              actions=actions,
                              ablation_takes=args.ablation_takes, finetune=ft_config,
-                             finetune_enabled=not args.no_finetune)
+                             finetune_enabled=not args.no_finetune, media=not args.no_media)
     command = "ego_pose " + " ".join(args.argv)
     result = evaluate_benchmark(args.data, args.out, config, args.policy, args.egopose,
                                 args.kinematic, command=command,
