@@ -100,7 +100,7 @@ class Params:
             return f"lambda_scale must be >= 0, found {self.lambda_scale}"
         if self.adapt and self.mode != "policy":
             return "adapt needs mode policy (a policy to fine-tune)"
-        if self.adapt:
+        if self.adapt and self.adapt_settings().validate():
             return self.adapt_settings().validate()
         if self.checkpoint and not Path(self.checkpoint).is_file():
             return f"no such policy checkpoint: checkpoint {self.checkpoint!r}"

@@ -152,3 +152,15 @@ def test_thirds_of_e_root(model, layout):
     assert first == pytest.approx(0.0, abs=1e-9) and last == pytest.approx(0.5, rel=1e-6)
     with pytest.raises(Exception, match="too few"):
         ea.thirds_e_root(layout, poses[:2], poses[:2])
+
+
+def test_the_physics_nodes_adaptation_parameters_are_checked(tmp_path):
+    from ego_pose_ros.nodes.physics_policy import Params
+
+    assert Params(adapt=True).validate() is None
+    assert "needs mode policy" in Params(adapt=True, mode="zero_residual").validate()
+    assert "every_s" in Params(adapt=True, adapt_every_s=0.0).validate()
+    assert "lambda_scale must be >= 0" in Params(lambda_scale=-1.0).validate()
+    # the other checks still apply with adapt on
+    missing = str(tmp_path / "none.pt")
+    assert "no such policy checkpoint" in Params(adapt=True, checkpoint=missing).validate()
