@@ -100,8 +100,8 @@ class Params:
             return f"lambda_scale must be >= 0, found {self.lambda_scale}"
         if self.adapt and self.mode != "policy":
             return "adapt needs mode policy (a policy to fine-tune)"
-        if self.adapt and self.adapt_settings().validate():
-            return self.adapt_settings().validate()
+        if self.adapt and (problem := self.adapt_settings().validate()):
+            return problem
         if self.checkpoint and not Path(self.checkpoint).is_file():
             return f"no such policy checkpoint: checkpoint {self.checkpoint!r}"
         if self.objects_file and not Path(self.objects_file).is_file():
@@ -220,26 +220,24 @@ class PhysicsPolicyNode(PipelineNode):
         if not self.placer.wants(name) and name in self.object_subs:
             self.destroy_subscription(self.object_subs.pop(name))  # later ones are not used
 
-    def on_head(self, msg: PoseStamped) -> None:
+    def _keep_pose(self, store: dict, msg: PoseStamped, what: str) -> bool:
+        """A stamped pose kept by stamp (the newest PENDING); a malformed one is counted."""
         try:
             pose = convert.pose_to_arrays(msg.pose)
         except convert.ConversionError as exc:
-            self._malformed("head pose", exc)
-            return
-        self.heads[convert.stamp_to_ns(msg.header.stamp)] = pose
-        while len(self.heads) > PENDING:
-            self.heads.pop(min(self.heads))
+            self._malformed(what, exc)
+            return False
+        store[convert.stamp_to_ns(msg.header.stamp)] = pose
+        while len(store) > PENDING:
+            store.pop(min(store))
+        return True
+
+    def on_head(self, msg: PoseStamped) -> None:
+        self._keep_pose(self.heads, msg, "head pose")
 
     def on_integrated(self, msg: PoseStamped) -> None:
-        try:
-            pose = convert.pose_to_arrays(msg.pose)
-        except convert.ConversionError as exc:
-            self._malformed("integrated head pose", exc)
-            return
-        self.integrated[convert.stamp_to_ns(msg.header.stamp)] = pose
-        while len(self.integrated) > PENDING:
-            self.integrated.pop(min(self.integrated))
-        self.confide()
+        if self._keep_pose(self.integrated, msg, "integrated head pose"):
+            self.confide()
 
     def on_joints(self, msg: JointState) -> None:
         try:
