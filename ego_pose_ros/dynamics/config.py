@@ -29,6 +29,10 @@ class EnvConfig:
     # the VIO camera against the simulated head camera in the state (ObservationLayout)
     vio_head: bool = False
     weights: rw.RewardWeights = field(default_factory=rw.RewardWeights)
+    # r_rp's K (m^-2): 45 gives 0.80 at the shipped policy's 7 cm root position error, so the
+    # reward hardly tells 3 cm from 7; a run may train with a sharper one (a checkpoint from
+    # before it gets 45, what it was trained with)
+    root_position_scale: float = rw.K_ROOT_POSITION
     # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
     # from before it gets the default
     failsafe: FailSafe = field(default_factory=FailSafe)

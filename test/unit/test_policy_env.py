@@ -76,6 +76,21 @@ def test_reward_terms_against_hand_computed_values():
         rw.RewardWeights(r_p=0.9)
 
 
+def test_a_sharper_root_position_scale_is_the_envs_and_old_checkpoints_keep_45(refs, layout):
+    old = EnvConfig().to_dict()
+    del old["root_position_scale"]  # a checkpoint written before the field
+    assert EnvConfig.from_dict(old).root_position_scale == rw.K_ROOT_POSITION == 45.0
+    rp = {}
+    for k in (45.0, 200.0):
+        env = EgoPoseEnv(refs, layout, "ours", EnvConfig(root_position_scale=k))
+        env.reset(options={"take": 0, "frame": 10})
+        env.step(np.full(layout.num_joints, 0.2))
+        d = env.sim.qpos()[:3] - refs[0].gt_qpos[11][:3]
+        rp[k] = env.terms()["r_rp"]
+        assert rp[k] == pytest.approx(np.exp(-k * (d * d).sum()))
+    assert rp[200.0] < rp[45.0] < 1.0
+
+
 def test_env_invariants(refs, layout):
     env = EgoPoseEnv(refs, layout, "ours")
     assert env.dt == pytest.approx(1 / 30)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import numpy as np
@@ -177,6 +179,10 @@ def test_the_shipped_configs_nest_the_environment_and_the_optimiser(tmp_path):
     vio = PPOConfig.from_yaml(config / "train_policy_rfc_vio.yaml")
     assert (vio.env.vio_head, vio.env.kinematic_init_fraction, vio.env.horizon) == (True, 0.5, 90)
     assert vio.env.failsafe.max_tilt_deg == 20.0 and vio.samples_per_iter == 16384
+    sharp = PPOConfig.from_yaml(config / "train_policy_rfc_vio_sharp.yaml")
+    assert sharp.env.root_position_scale == 200.0 and vio.env.root_position_scale == 45.0
+    assert dataclasses.replace(sharp, max_minutes=vio.max_minutes,
+                               env=dataclasses.replace(sharp.env, root_position_scale=45.0)) == vio
     assert FinetuneConfig.from_yaml(config / "finetune.yaml") == FinetuneConfig()
     assert FinetuneConfig().ppo.env.horizon == 60
     bad = tmp_path / "bad.yaml"
