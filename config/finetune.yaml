@@ -9,6 +9,7 @@ w_hv: 0.1
 w_p: 0.2
 w_a: 0.2
 max_head_error_m: 0.5
+accept: true
 lambda_scale: 17.0
 ppo:
   seed: 0

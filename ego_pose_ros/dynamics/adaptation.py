@@ -119,7 +119,9 @@ def adapt_round(folder: Path, policy: Path, config: ft.FinetuneConfig, k: int, m
               "reward_first": history[0]["reward"] if history else None,
               "reward_last": history[-1]["reward"] if history else None,
               "head_error_m_last": history[-1].get("head_error_m") if history else None,
-              "mean_lambda": summary["mean_lambda"]}
+              "mean_lambda": summary["mean_lambda"],
+              # False: the round failed the check against VIO and kept the weights in use
+              "accepted": (summary["vio_check"] or {}).get("accepted")}
     write_text_atomic(folder / STATUS, json.dumps(status))
     log(f"round {k}: {status['frames']} frames, {status['iterations']} iterations in "
         f"{status['seconds']} s, reward {status['reward_first']} -> {status['reward_last']}",

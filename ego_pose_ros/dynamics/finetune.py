@@ -31,12 +31,19 @@ fail-safe), from random frames; they end on a fall, the fail-safe, the head came
 ``max_head_error_m`` from VIO, or at the horizon. Training is PPO (dynamics/ppo.py) from the
 pretrained policy's networks and observation statistics, ``envs_per_worker`` windows stepped
 together per worker, until the reward stops rising (``plateau_iters``) or ``max_minutes``.
+
+Then the check (``accept``, :func:`vio_check`): the tuned and the starting policy each run the
+whole recording deterministically in the scoring loop; the tuned weights are kept only if
+their head camera is nearer VIO on average and they are reset no more often. The windows'
+reward is a noisy, stochastic-policy measure; the check is the deterministic one a user gets,
+still from the sensors alone.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -45,6 +52,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from ego_pose_ros import checkpoint as ckpt
+from ego_pose_ros.atomic import write_text_atomic
 from ego_pose_ros.configfile import from_mapping, from_yaml
 from ego_pose_ros.dynamics import action as act
 from ego_pose_ros.dynamics import policy as pol
@@ -82,6 +91,9 @@ class FinetuneConfig:
     w_a: float = 0.2
     max_head_error_m: float = 0.5
     """The episode ends when the head camera is farther than this from VIO."""
+    accept: bool = True
+    """Keep the tuned weights only if they pass :func:`vio_check` on the whole recording
+    (otherwise the output holds the weights the run started from)."""
     lambda_scale: float = MEASURED_LAMBDA_SCALE
     """k_lambda of lambda_t = exp(-k_lambda |gap|^2), (s/m)^2 (the seed's: 0.1)."""
     ppo: PPOConfig = field(default_factory=lambda: FINETUNE_PPO)
@@ -325,6 +337,58 @@ def finetune(bag: str | Path, policy: str | Path | None, out: str | Path,
                             log=log, start_from=pol.load(start) if start else pretrained,
                             meta={"finetuned_on": str(bag), "finetune": cfg_dict,
                                   "pretrained": str(policy)})
+        check = accept_or_revert(out, pol.load(start) if start else pretrained, target) \
+            if config.accept else None
     return {k: v for k, v in summary.items() if k != "history"} | {
         "take": target.take_id, "frames": target.num_frames,
-        "mean_lambda": float(target.lam(config.lambda_scale).mean())}
+        "mean_lambda": float(target.lam(config.lambda_scale).mean()), "vio_check": check}
+
+
+def vio_run(payload: dict, target: RecordingTarget, layout: JointLayout) -> dict:
+    """A policy run deterministically over the whole recording in the loop that scores it
+    (resets and all): its head camera's mean distance from VIO (m) and its resets (falls
+    and fail-safe). Sensors only: no ground truth."""
+    runner = pol.PolicyRunner(payload, layout)
+    loop = TakeLoop(runner, target, target.tracks)
+    runner.reset_counts()
+    loop.start(0)
+    site, errors = layout.head_camera_site, []
+    for t in range(target.num_frames):
+        if t:
+            loop.step()
+        errors.append(np.linalg.norm(runner.sim.data.site_xpos[site] - target.vio_position[t]))
+    return {"head_error_m": round(float(np.mean(errors)), 5),
+            "resets": runner.fall_resets + runner.failsafe_resets}
+
+
+def vio_check(before: dict, after: dict) -> bool:
+    """Whether the tuned policy's run (``after``, :func:`vio_run`) beats the one it started
+    from: its head camera nearer VIO on average, and reset no more often. On the ablation
+    takes of the best variant a fine-tuning that raised E_root moved the head away from VIO
+    or added resets (docs/ablation), while the reward of the tuning windows did not show it."""
+    return after["head_error_m"] < before["head_error_m"] and after["resets"] <= before["resets"]
+
+
+def accept_or_revert(out: str | Path, before: dict, target: RecordingTarget) -> dict:
+    """Check the fine-tuned checkpoint ``out`` against the payload it started from
+    (``before``) on ``target`` (:func:`vio_check`); if it fails, ``out`` gets ``before``'s
+    networks and observation statistics (its run's log stays). The outcome goes into the
+    checkpoint and its ``.train.json`` (``vio_check``) and is returned. Idempotent: a
+    checkpoint already checked is left as it is."""
+    out = Path(out)
+    payload = pol.load(out)
+    if "vio_check" in payload:
+        return json.loads(payload["vio_check"])
+    layout = JointLayout.from_model(load_model())
+    check = {"before": vio_run(before, target, layout), "after": vio_run(payload, target, layout)}
+    check["accepted"] = vio_check(check["before"], check["after"])
+    if not check["accepted"]:
+        payload.update({k: before[k] for k in ("policy", "value", "obs_mean", "obs_var",
+                                                 "obs_count") if k in before})
+    payload["vio_check"] = json.dumps(check)
+    ckpt.save(out, payload)
+    log = Path(str(out.with_suffix("")) + ".train.json")
+    if log.is_file():
+        write_text_atomic(log, json.dumps(json.loads(log.read_text()) | {"vio_check": check},
+                                          indent=1))
+    return check

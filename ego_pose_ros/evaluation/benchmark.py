@@ -122,6 +122,8 @@ class Harness:
         the arrays the take is scored on."""
         ckpt = self.out / "finetuned" / path.name / f"{variant}.pt"
         if ckpt.is_file():
+            if self.config.finetune.accept:  # one tuned before the check: check it now
+                ft.accept_or_revert(ckpt, pol.load(self.policy), target)
             return ckpt
         terms, lam = FINETUNE_VARIANTS[variant]
         cfg = dataclasses.replace(self.config.finetune, terms=terms, adaptive_lambda=lam)

@@ -21,8 +21,9 @@ def _log(out: Path, take: str, variant: str) -> dict | None:
 
 def finetune_cost(out: Path, takes: list[str], variants: tuple[str, ...]) -> dict:
     """Per variant, over the takes that have its log: the mean minutes, samples and PPO
-    iterations of one fine-tuning, the runs stopped by the plateau rule, and the mean reward
-    and head error of the first and the last iteration."""
+    iterations of one fine-tuning, the runs stopped by the plateau rule, the mean reward and
+    head error of the first and the last iteration, and how many runs passed the check
+    against VIO."""
     cost = {}
     for v in variants:
         logs = [lg for lg in (_log(out, t, v) for t in takes) if lg and lg["history"]]
@@ -40,6 +41,9 @@ def finetune_cost(out: Path, takes: list[str], variants: tuple[str, ...]) -> dic
                    "reward_last": mean(lambda lg: lg["history"][-1]["reward"]),
                    "head_error_m_first": mean(lambda lg: lg["history"][0]["head_error_m"]),
                    "head_error_m_last": mean(lambda lg: lg["history"][-1]["head_error_m"])}
+        checks = [lg["vio_check"] for lg in logs if lg.get("vio_check")]
+        if checks:  # runs made before the check have none
+            cost[v] |= {"checked": len(checks), "accepted": sum(c["accepted"] for c in checks)}
     return cost
 
 

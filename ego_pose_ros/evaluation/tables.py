@@ -177,14 +177,16 @@ def _cost_section(result: dict) -> list[str]:
         return []
     lines = ["What one fine-tuning cost (mean per take, this machine) and how its reward and "
              "the head camera's error against VIO moved from the first PPO iteration to the "
-             "last:", "",
+             "last, and how many passed the check against VIO (dynamics/finetune.py, "
+             "vio_check: a run that fails it keeps the weights it started from):", "",
              "| fine-tuning | takes | minutes | samples | iterations | stopped on plateau | "
-             "reward | head error (m) |", "|" + " --- |" * 8]
+             "reward | head error (m) | kept after the check |", "|" + " --- |" * 9]
     for v, c in cost.items():
+        kept = "-" if c.get("checked") is None else f"{c['accepted']} of {c['checked']}"
         lines.append(f"| {v} | {c['takes']} | {c['minutes']:.2f} | {c['samples']:.0f} | "
                      f"{c['iterations']:.1f} | {c['plateau']} | {c['reward_first']:.3f} -> "
                      f"{c['reward_last']:.3f} | {c['head_error_m_first']:.3f} -> "
-                     f"{c['head_error_m_last']:.3f} |")
+                     f"{c['head_error_m_last']:.3f} | {kept} |")
     lines.append("")
     for path in result["meta"].get("finetune_curves", []):
         lines += [f"![{path}]({path})", ""]

@@ -69,7 +69,9 @@ def test_the_worker_adapts_on_windows_and_survives_a_bad_one(model, layout, tiny
         assert first is not None and first.round >= 1 and adapt.take(first.round) is None
         assert first.status["frames"] >= 30 and first.status["samples"] == 128
         before = load(DEFAULT_CHECKPOINT)["policy"]["mean.0.weight"].numpy().T
-        assert not np.array_equal(first.mean.layers[0][0], before)  # the policy moved
+        # the round's weights moved unless the check against VIO sent them back
+        assert first.status["accepted"] in (True, False)
+        assert np.array_equal(first.mean.layers[0][0], before) != first.status["accepted"]
         # a window the worker cannot read: an error round, and the worker goes on
         rounds = adapt.loaded
         (folder / on.WINDOW).write_bytes(b"not a window")

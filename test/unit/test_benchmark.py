@@ -87,6 +87,10 @@ def test_every_method_and_table_has_its_numbers(evaluated):
     assert cost["head_only"]["samples"] >= sum(h["samples"] for h in log["history"]) / 2
     assert 0.0 < cost["head_only"]["minutes"] < 10.0
     assert 0.0 <= cost["full_lambda"]["head_error_m_last"] < 1.0
+    # every run was checked against VIO, and the log says what the check found
+    assert cost["head_only"]["checked"] == 2 and 0 <= cost["head_only"]["accepted"] <= 2
+    assert log["vio_check"]["accepted"] in (True, False)
+    assert f"| {cost['head_only']['accepted']} of 2 |" in text
     curves = on_disk["meta"]["finetune_curves"]
     assert curves == ["media/take_0000_finetune.png", "media/take_0001_finetune.png"]
     assert all((out / c).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for c in curves)

@@ -168,3 +168,42 @@ def test_lambda_distribution_on_the_samples(sample_data):
     # a larger scale trusts the regressor on fewer frames
     assert overall["lambda"]["17.0"]["mean"] < overall["lambda"]["0.1"]["mean"]
     assert "k(median l=0.5)" in targets.format_lambda(out)
+
+
+def test_the_check_against_vio_keeps_what_is_nearer_vio(target, layout, pretrained, tmp_path,
+                                                        monkeypatch):
+    """A tuned policy is kept only if, run over the whole recording, its head camera is nearer
+    VIO and it is reset no more often; one that fails gets the starting weights back."""
+    import torch
+
+    from ego_pose_ros import checkpoint as ckpt
+
+    assert F.vio_check({"head_error_m": 0.2, "resets": 1}, {"head_error_m": 0.1, "resets": 1})
+    assert not F.vio_check({"head_error_m": 0.2, "resets": 1},
+                           {"head_error_m": 0.1, "resets": 2})
+    assert not F.vio_check({"head_error_m": 0.1, "resets": 1},
+                           {"head_error_m": 0.1, "resets": 0})
+    good = pol.load(pretrained)
+    bad = {**good, "policy": dict(good["policy"])}
+    last = max(k for k in bad["policy"] if k.endswith(".bias"))
+    bad["policy"][last] = bad["policy"][last] + 0.6  # 0.6 rad on every hinge: it falls
+    runs = {n: F.vio_run(p, target, layout) for n, p in (("good", good), ("bad", bad))}
+    # resets put the head back on VIO, so a body that keeps falling can have the nearer head:
+    # the check asks for both
+    assert runs["bad"]["resets"] > runs["good"]["resets"] > 0
+    out = tmp_path / "tuned.pt"
+    ckpt.save(out, bad)
+    check = F.accept_or_revert(out, good, target)
+    assert not check["accepted"] and check == {"before": runs["good"], "after": runs["bad"],
+                                               "accepted": False}
+    kept = pol.load(out)
+    for k, v in good["policy"].items():
+        assert torch.equal(kept["policy"][k], v)
+    assert F.accept_or_revert(out, good, target) == check  # checked once, then read back
+    # a run that passes keeps its own weights
+    monkeypatch.setattr(F, "vio_run", lambda p, *_: {
+        "head_error_m": 0.05 if p is not good else 0.1, "resets": 0})
+    out2 = tmp_path / "tuned2.pt"
+    ckpt.save(out2, bad)
+    assert F.accept_or_revert(out2, good, target)["accepted"]
+    assert torch.equal(pol.load(out2)["policy"][last], bad["policy"][last])
