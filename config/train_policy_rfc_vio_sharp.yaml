@@ -4,6 +4,8 @@
 # instead of 45 (env.root_position_scale). At the shipped policy's 7 cm root position error
 # K 45 scores 0.80 and 3 cm 0.96, so the reward hardly asks for the VIO-placed pose's 3 cm;
 # K 200 scores them 0.37 and 0.84. Everything else is config/train_policy_rfc_vio.yaml's.
+# Measured (README, "Where the shipped policy's root error comes from"): 60 minutes from the
+# shipped policy left overall E_root where it was (0.260 against 0.261) and doubled the resets.
 # A run continues with --resume (raise max_minutes first: it is the total).
 # Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
 # Floats need a decimal point.
