@@ -246,9 +246,12 @@ def main(argv: list[str] | None = None) -> int:
         node.get_logger().info(f"played {node.played} messages")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as exc:  # a recording that cannot be read: say so and stop
-        print(f"bag_player: error: {exc}", file=sys.stderr)
-        code = 2
+    except Exception as exc:
+        # A recording that cannot be read: say so and stop. Unless SIGINT or SIGTERM shut the
+        # context down and a publish in flight failed for it: that is a stop, not an error.
+        if rclpy.ok():
+            print(f"bag_player: error: {exc}", file=sys.stderr)
+            code = 2
     finally:
         if node is not None:
             node.close()
