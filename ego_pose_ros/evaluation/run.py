@@ -313,7 +313,10 @@ def run_live(out: Path, policy: str | None = None, objects: str | Path | None = 
         load_catalog(objects)
     estimate_dir, namespace, domain, graph, watch = _prepare(out, namespace, domain)
     fox = None
-    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C
+    # SIGINT and SIGTERM both raise KeyboardInterrupt, even where the parent ignored SIGINT
+    # (a job started in the background of a shell without job control)
+    previous = {sig: signal.signal(sig, signal.default_int_handler)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     t0 = time.monotonic()
     try:
         if foxglove is not None:
@@ -347,7 +350,8 @@ def run_live(out: Path, policy: str | None = None, objects: str | Path | None = 
             log("live: stopping", flush=True)
         dead = graph.dead()
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         codes = graph.stop_all()
         if fox is not None:
             fox.close()

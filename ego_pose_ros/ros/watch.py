@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 
 import rclpy
+from rclpy.signals import SignalHandlerOptions
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CompressedImage, Image, JointState
@@ -26,7 +27,10 @@ class GraphWatch:
         by default, as the camera node's; qos.REPLAY_SENSOR to count every image a reliable
         replay sends)."""
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
+        # rclpy's signal handlers are not installed (as in the nodes, ros/spin.py): under them
+        # a process told to stop while waiting could miss the interrupt
+        rclpy.init(context=self.context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = PipelineNode("ego_pose_run_watch", context=self.context,
                                  namespace=namespace)
         self.executor = PipelineExecutor(context=self.context)
