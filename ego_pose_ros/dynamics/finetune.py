@@ -333,12 +333,12 @@ def finetune(bag: str | Path, policy: str | Path | None, out: str | Path,
         target.save(target_path)
         cfg_dict = plain_values(asdict(config))
         make_env = functools.partial(finetune_env, str(target_path), str(policy), cfg_dict)
+        start_from = pol.load(start) if start else pretrained
         summary = train_ppo(make_env, out, config.training(pretrained), pretrained["env_config"],
-                            log=log, start_from=pol.load(start) if start else pretrained,
+                            log=log, start_from=start_from,
                             meta={"finetuned_on": str(bag), "finetune": cfg_dict,
                                   "pretrained": str(policy)})
-        check = accept_or_revert(out, pol.load(start) if start else pretrained, target) \
-            if config.accept else None
+        check = accept_or_revert(out, start_from, target) if config.accept else None
     return {k: v for k, v in summary.items() if k != "history"} | {
         "take": target.take_id, "frames": target.num_frames,
         "mean_lambda": float(target.lam(config.lambda_scale).mean()), "vio_check": check}

@@ -26,6 +26,7 @@ Tables (OUT/RESULTS.md, every number also in OUT/results.json):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from pathlib import Path
@@ -117,13 +118,18 @@ class Harness:
         self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
             self.runners["ours"].env_config, failsafe=OFF))
 
+    @functools.cached_property
+    def pretrained(self) -> dict:
+        """The payload every fine-tuning of this run starts from, loaded once."""
+        return pol.load(self.policy)
+
     def finetuned(self, path: Path, variant: str, target: targets.RecordingTarget) -> Path:
         """The fine-tuned checkpoint of a take (made once, then reused), tuned on ``target``:
         the arrays the take is scored on."""
         ckpt = self.out / "finetuned" / path.name / f"{variant}.pt"
         if ckpt.is_file():
             if self.config.finetune.accept:  # one tuned before the check: check it now
-                ft.accept_or_revert(ckpt, pol.load(self.policy), target)
+                ft.accept_or_revert(ckpt, self.pretrained, target)
             return ckpt
         terms, lam = FINETUNE_VARIANTS[variant]
         cfg = dataclasses.replace(self.config.finetune, terms=terms, adaptive_lambda=lam)
