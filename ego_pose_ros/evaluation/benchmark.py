@@ -47,13 +47,12 @@ from ego_pose_ros.dynamics.reference import TakeReference, object_estimates, ref
 from ego_pose_ros.dynamics.run_state import plain_values
 from ego_pose_ros.evaluation.bench import machine
 from ego_pose_ros.evaluation.finetune_curves import finetune_cost, write_curves
+from ego_pose_ros.evaluation.provenance import cross_subject_run, trained_on
 from ego_pose_ros.evaluation.rows import ABLATION_ROWS, METHODS, aggregate_rows, method_row
 from ego_pose_ros.evaluation.strips import write_comparison
 from ego_pose_ros.evaluation.tables import format_results
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
-from ego_pose_ros.kinematic import checkpoint as kin_ckpt
-from ego_pose_ros.kinematic.infer import DEFAULT_CHECKPOINT as KINEMATIC
 from ego_pose_ros.scene.objects import SceneObject
 
 EGOPOSE_CHECKPOINT = OURS_CHECKPOINT.with_name("policy_egopose.pt")
@@ -316,7 +315,7 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     ``ray_workers`` Ray actors (ego_pose_ros/cluster.py), each with its own harness, on this
     machine ("local") or a cluster (its address), the same per-take files and numbers."""
     data_dir, out = Path(data_dir), Path(out)
-    cross_run = _cross_subject_run(cross_subject) if cross_subject else None
+    cross_run = cross_subject_run(cross_subject) if cross_subject else None
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
     sel, paths, manifest = _selected_takes(data_dir, config)
@@ -367,8 +366,10 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
         if config.finetune_enabled else None,
         "policy": str(harness.policy), "egopose": str(harness.egopose),
         "rfc": str(harness.rfc) if harness.rfc else None,
+        "imitation": str(imitation) if imitation else None,
         "kinematic": str(kinematic) if kinematic else None,
-        "models_trained_on": trained_on(harness.policy, harness.egopose, kinematic),
+        "models_trained_on": trained_on(harness.policy, harness.egopose, kinematic,
+                                        harness.rfc, imitation),
         "machine": f"{machine()['cpu']}, {machine()['cores']} cores",
         "wall_s": round(time.monotonic() - t_start, 1)}
     result["per_take"] = entries
@@ -376,25 +377,3 @@ def evaluate_benchmark(data_dir: str | Path, out: str | Path,
     write_text_atomic(out / "RESULTS.md", format_results(result))
     return result
 
-
-def trained_on(policy: Path, egopose: Path, kinematic: str | Path | None) -> dict:
-    """The manifest split each model's training set came from, read from its checkpoint
-    (checkpoints from before the split was recorded were trained on ``split``)."""
-    out = {name: pol.load(path).get("config", {}).get("split_key", "split")
-           for name, path in (("ours", policy), ("egopose", egopose))}
-    data = kin_ckpt.load(Path(kinematic or KINEMATIC)).get("data", {})
-    return out | {"kinematic": data.get("split_key", "split")}
-
-
-def _cross_subject_run(path: str | Path) -> dict:
-    """A cross-subject run's results.json, checked to be one."""
-    path = Path(path)
-    try:
-        run = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot read a results.json ({exc})") from exc
-    key = run.get("meta", {}).get("split_key") if isinstance(run, dict) else None
-    if key != "cross_subject_split" or "ours" not in run:
-        raise ValueError(f"{path}: expected the results.json of an `ego_pose evaluate "
-                         f"--split-key cross_subject_split` run, found split_key {key!r}")
-    return run

@@ -135,8 +135,11 @@ def _cross_section(result: dict, methods: list[str]) -> list[str]:
             f"From `{run['command'] or 'ego_pose evaluate'}` ({run['date']}, "
             f"{run['takes']} takes of the held-out subjects; its results: "
             f"`{run['results']}`), with the regressor "
-            f"`{run.get('kinematic') or 'shipped'}`, ours `{run['policy']}` and EgoPose "
-            f"`{run['egopose']}`. " + _seen_text(run.get("models_trained_on")), "",
+            f"`{run.get('kinematic') or 'shipped'}`, ours `{run['policy']}`, EgoPose "
+            f"`{run['egopose']}`" + "".join(
+                f", {name} `{run[key]}`" for key, name in
+                (("rfc", "ours_rfc"), ("imitation", "ground_truth_policy")) if run.get(key))
+            + ". " + _seen_text(run.get("models_trained_on")), "",
             *_main_table(cross, c_actions), ""]
     if cross and meta.get("split_key") == "cross_subject_split":
         return lines + [

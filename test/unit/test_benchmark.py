@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 
 from ego_pose_ros.dynamics.config import EnvConfig
 from ego_pose_ros.dynamics.finetune import FINETUNE_PPO, FinetuneConfig
 from ego_pose_ros.evaluation import benchmark as B
-from ego_pose_ros.evaluation import rows, tables
+from ego_pose_ros.evaluation import provenance, rows, tables
 
 TINY = FinetuneConfig(ppo=dataclasses.replace(FINETUNE_PPO, workers=0, samples_per_iter=256,
                                               iterations=1, epochs=1, minibatch=128,
@@ -151,8 +152,8 @@ def test_a_cross_subject_run_fills_the_cross_subject_table(evaluated, sample_dat
 
 def test_a_cross_subject_table_from_models_that_saw_the_subjects_says_so(evaluated):
     out, result = evaluated
-    assert result["meta"]["models_trained_on"] == {"ours": "split", "egopose": "split",
-                                                   "kinematic": "split"}
+    assert result["meta"]["models_trained_on"] == dict.fromkeys(
+        ("ours", "egopose", "kinematic", "ours_rfc", "ground_truth_policy"), "split")
     run = {**result, "meta": {**result["meta"], "split_key": "cross_subject_split",
                               "results": "x/results.json"}}
     single = {**result, "meta": {**result["meta"], "cross_subject_run": run["meta"]},
@@ -163,6 +164,20 @@ def test_a_cross_subject_table_from_models_that_saw_the_subjects_says_so(evaluat
     run["meta"]["models_trained_on"] = held_out
     text = tables.format_results(single)
     assert "never saw these subjects" in text and "NOT a cross-subject" not in text
+    # the ours_rfc and imitation policies are named and checked too, where a run has them
+    ckpts = Path(B.__file__).resolve().parents[1] / "checkpoints"
+    xs_rfc = ckpts / "policy_ours_rfc_vio_cross_subject.pt"
+    trained = provenance.trained_on(ckpts / "policy_ours_cross_subject.pt",
+                                    ckpts / "policy_egopose_cross_subject.pt",
+                                    ckpts / "kinematic_posereg_cross_subject.pt", xs_rfc,
+                                    ckpts / "policy_ours_rfc_vio.pt")
+    assert trained == held_out | {"ours_rfc": "cross_subject_split",
+                                  "ground_truth_policy": "split"}
+    run["meta"] |= {"rfc": str(xs_rfc), "imitation": "imitation.pt",
+                    "models_trained_on": trained}
+    text = tables.format_results(single)
+    assert f"ours_rfc `{xs_rfc}`, ground_truth_policy `imitation.pt`" in text
+    assert "ground_truth_policy on `split`" in text
 
 
 def test_the_kinematic_rows_are_evaluate_kinematics_numbers(evaluated, sample_data):
