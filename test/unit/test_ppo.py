@@ -70,9 +70,16 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
 
     config = Path(__file__).resolve().parents[2] / "config"
     for name, variant in (("train_policy_cross_subject.yaml", "ours"),
-                          ("train_policy_egopose_cross_subject.yaml", "egopose")):
+                          ("train_policy_egopose_cross_subject.yaml", "egopose"),
+                          ("train_policy_rfc_vio_imitation_cross_subject.yaml", "ours_rfc"),
+                          ("train_policy_rfc_vio_cross_subject.yaml", "ours_rfc")):
         cfg = PPOConfig.from_yaml(config / name)
         assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
+    # stage 2 of the cross-subject ours_rfc is the single-subject run's recipe on other takes
+    single = PPOConfig.from_yaml(config / "train_policy_rfc_vio.yaml")
+    cross = PPOConfig.from_yaml(config / "train_policy_rfc_vio_cross_subject.yaml")
+    assert dataclasses.replace(cross, split_key=single.split_key,
+                               max_minutes=single.max_minutes) == single
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
 
