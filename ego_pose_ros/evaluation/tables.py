@@ -124,6 +124,11 @@ def _header(meta: dict) -> list[str]:
             "placed on the VIO camera every frame (the targets the policies follow).", ""]
 
 
+# the policies a run's meta names (key, as the tables call it); a run may lack the last two
+RUN_POLICIES = (("policy", "ours"), ("egopose", "EgoPose"), ("rfc", "ours_rfc"),
+                ("imitation", "ground_truth_policy"))
+
+
 def _cross_section(result: dict, methods: list[str]) -> list[str]:
     meta, cross = result["meta"], result.get("cross_subject") or {}
     lines = ["## Cross-subject", ""]
@@ -135,10 +140,8 @@ def _cross_section(result: dict, methods: list[str]) -> list[str]:
             f"From `{run['command'] or 'ego_pose evaluate'}` ({run['date']}, "
             f"{run['takes']} takes of the held-out subjects; its results: "
             f"`{run['results']}`), with the regressor "
-            f"`{run.get('kinematic') or 'shipped'}`, ours `{run['policy']}`, EgoPose "
-            f"`{run['egopose']}`" + "".join(
-                f", {name} `{run[key]}`" for key, name in
-                (("rfc", "ours_rfc"), ("imitation", "ground_truth_policy")) if run.get(key))
+            f"`{run.get('kinematic') or 'shipped'}`, " + ", ".join(
+                f"{name} `{run[key]}`" for key, name in RUN_POLICIES if run.get(key))
             + ". " + _seen_text(run.get("models_trained_on")), "",
             *_main_table(cross, c_actions), ""]
     if cross and meta.get("split_key") == "cross_subject_split":
