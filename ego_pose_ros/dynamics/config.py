@@ -19,6 +19,11 @@ class EnvConfig:
     # E_root 1.88 vs 1.79) at 2.6x less cost; see docs/PERFORMANCE.md.
     physics_hz: float = 150.0
     substeps: int = 5
+    # solref's time constant (s) of every contact (SceneSim): MuJoCo's default 0.02 (and
+    # checkpoints from before it) lets a loaded sole sink 5 mm on average and 10-30 mm in a
+    # fifth of the frames; two physics steps is the stiffest MuJoCo keeps stable (see
+    # docs/PERFORMANCE.md for what a stiffer contact measured)
+    contact_timeconst: float = 0.02
     start_frames: tuple = ()  # draw the start among these frames only (empty: any frame)
     # share of episodes that start from the kinematic pose of the frame (moving with the
     # kinematic velocities, placed at the true root position and heading) instead of the

@@ -166,8 +166,8 @@ class EgoPoseEnv(gym.Env):
             self._sims[i] = self._sims.pop(i)
         else:
             objects = [SceneObject.from_description(d) for d in self.references[i].objects]
-            sim = SceneSim(objects, self.layout, self.config.physics_hz, self.config.substeps,
-                           model_from=self._scenes.get(i))
+            sim = SceneSim.for_config(objects, self.layout, self.config,
+                                      model_from=self._scenes.get(i))
             self._scenes.setdefault(i, sim)
             self._sims[i] = sim
             while len(self._sims) > MAX_SCENE_STATES:

@@ -233,8 +233,7 @@ class PolicyRunner:
         key = tuple(repr(o) for o in objects)
         sim = self._scenes.pop(key, None)
         if sim is None:
-            sim = SceneSim(objects, self.layout, self.env_config.physics_hz,
-                           self.env_config.substeps)
+            sim = SceneSim.for_config(objects, self.layout, self.env_config)
         self._scenes[key] = sim  # the latest last
         while len(self._scenes) > self.MAX_SCENES:
             del self._scenes[next(iter(self._scenes))]

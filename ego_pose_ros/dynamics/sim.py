@@ -17,6 +17,9 @@ from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.scene.assemble import build_scene
 from ego_pose_ros.scene.objects import SceneObject
 
+# solref's time constant (s) of every contact as the scene is built: MuJoCo's default
+MUJOCO_CONTACT_TIMECONST = 0.02
+
 
 def _bounding_box(obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
     lo = np.min([np.subtract(p.centre, p.half) for p in obj.parts], axis=0)
@@ -30,23 +33,34 @@ class SceneSim:
 
     def __init__(self, objects: list[SceneObject], layout: JointLayout,
                  physics_hz: float = 150.0, substeps: int = 5,
-                 model_from: "SceneSim | None" = None):
+                 model_from: "SceneSim | None" = None,
+                 contact_timeconst: float = MUJOCO_CONTACT_TIMECONST):
         """``model_from``: a simulation of the same scene whose (read-only) model this one
         shares, with its own state; building a scene's model costs 16 ms and 2.3 MB, its
-        state 1 ms and 0.6 MB."""
+        state 1 ms and 0.6 MB. ``contact_timeconst``: solref's time constant (s) of every
+        contact, at least two physics steps (the stiffest contact MuJoCo keeps stable; below
+        that it would clamp it)."""
         if abs(substeps / physics_hz - 1 / 30) > 1e-9:
             raise ValueError(f"{substeps} substeps at {physics_hz} Hz make a control step of "
                              f"{substeps / physics_hz:.4f} s; expected 1/30 s")
+        if contact_timeconst < 2.0 / physics_hz - 1e-12:
+            raise ValueError(f"contact_timeconst must be at least two physics steps "
+                             f"({2.0 / physics_hz:.5f} s at {physics_hz:g} Hz), found "
+                             f"{contact_timeconst:g} s")
         self.objects = list(objects)
         self.layout = layout
         if model_from is not None:
             if (model_from.names != self.names or model_from.tracker.substeps != substeps
-                    or model_from.model.opt.timestep != 1.0 / physics_hz):
-                raise ValueError("model_from must simulate the same objects at the same rate")
+                    or model_from.model.opt.timestep != 1.0 / physics_hz
+                    or model_from.contact_timeconst != contact_timeconst):
+                raise ValueError("model_from must simulate the same objects at the same rate "
+                                 "with the same contacts")
             self.model, self.object_layout = model_from.model, model_from.object_layout
         else:
             self.model, self.object_layout = build_scene(self.objects)
             self.model.opt.timestep = 1.0 / physics_hz
+            self.model.geom_solref[:, 0] = contact_timeconst
+        self.contact_timeconst = contact_timeconst
         self.tracker = PDTracker(self.model, layout, substeps, servo=True)
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
@@ -54,6 +68,13 @@ class SceneSim:
         # where each fixed object is (position, yaw), as built or last placed
         self.fixed_poses = {o.name: (np.asarray(o.position, float).copy(), float(o.yaw))
                             for o in self.objects if not o.movable}
+
+    @classmethod
+    def for_config(cls, objects: list[SceneObject], layout: JointLayout, config,
+                   model_from: "SceneSim | None" = None) -> "SceneSim":
+        """The scene simulated with an EnvConfig's physics (rate, substeps, contacts)."""
+        return cls(objects, layout, config.physics_hz, config.substeps, model_from,
+                   config.contact_timeconst)
 
     def place_fixed(self, obj: SceneObject) -> None:
         """Move the fixed object ``obj.name`` to ``obj``'s position and yaw. The model is this

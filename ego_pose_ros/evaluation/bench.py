@@ -104,8 +104,8 @@ def physics(steps: int = 5000) -> dict:
     layout = JointLayout.from_model(load_model())
     take = read_take(samples_dir() / "take_0000", layout, images=False)
     cfg = EnvConfig()
-    sim = SceneSim([SceneObject.from_description(d) for d in take.info["objects"]], layout,
-                   cfg.physics_hz, cfg.substeps)
+    sim = SceneSim.for_config([SceneObject.from_description(d) for d in take.info["objects"]],
+                              layout, cfg)
     sim.reset(take.qpos[0])
     target = layout.joint_angles(take.qpos[0])
     d, act = sim.data, layout.actuator_of_joint

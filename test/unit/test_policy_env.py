@@ -91,6 +91,23 @@ def test_a_sharper_root_position_scale_is_the_envs_and_old_checkpoints_keep_45(r
     assert rp[200.0] < rp[45.0] < 1.0
 
 
+def test_the_contact_is_the_configs_in_training_and_at_test_and_old_checkpoints_keep_mujocos(
+        refs, layout):
+    from ego_pose_ros.dynamics.policy import PolicyRunner
+
+    old = EnvConfig().to_dict()
+    del old["contact_timeconst"]  # a checkpoint written before the field
+    assert EnvConfig.from_dict(old).contact_timeconst == 0.02
+    stiff = EnvConfig(physics_hz=210.0, substeps=7, contact_timeconst=0.0096)
+    env = EgoPoseEnv(refs, layout, "ours", stiff)
+    env.reset(options={"take": 0, "frame": 10})
+    runner = PolicyRunner(None, layout, stiff)
+    runner.reset(refs[0].kin_qpos[0])
+    for sim in (env.sim, runner.sim):
+        assert np.all(sim.model.geom_solref[:, 0] == 0.0096)
+        assert sim.model.opt.timestep == pytest.approx(1 / 210)
+
+
 def test_env_invariants(refs, layout):
     env = EgoPoseEnv(refs, layout, "ours")
     assert env.dt == pytest.approx(1 / 30)

@@ -30,3 +30,40 @@ def test_walk_falls_counts_and_resets(model, layout):
     assert out.seconds == (m.num_frames + 31) / 30.0
     assert set(out.per_motion) == {"walk", "still"}
     assert out.falls == sum(out.per_motion.values()) and out.per_motion["walk"] >= 1
+
+
+def _standing_sink_mm(layout, physics_hz: float, substeps: int, timeconst: float) -> float:
+    """How deep (mm) the lowest sole point of the neutral pose sits below the floor, on
+    average over its second and third second of standing under PD at its own pose."""
+    from ego_pose_ros.dynamics.sim import SceneSim
+    from ego_pose_ros.dynamics.standing import on_floor
+
+    angles = stand_pose(layout, np.zeros((1, layout.num_joints)))
+    sim = SceneSim([], layout, physics_hz, substeps, contact_timeconst=timeconst)
+    q = layout.compose_qpos(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]), angles)
+    sim.reset(on_floor(sim.model, layout, q))
+    lows = []
+    for t in range(90):
+        assert not sim.step(angles)
+        if t >= 30:
+            lows.append(sim.data.site_xpos[layout.foot_site_ids, 2].min())
+    return -1000.0 * float(np.mean(lows))
+
+
+def test_a_stiffer_contact_lets_the_soles_sink_less(layout):
+    default = _standing_sink_mm(layout, 150.0, 5, 0.02)
+    stiff = _standing_sink_mm(layout, 210.0, 7, 0.0096)
+    assert 0.0 < stiff < 0.6 * default  # resting on the floor, not bouncing off it
+
+
+def test_a_contact_stiffer_than_two_physics_steps_is_refused(layout):
+    import pytest
+
+    from ego_pose_ros.dynamics.sim import SceneSim
+
+    with pytest.raises(ValueError, match=r"at least two physics steps \(0.01333 s at 150 Hz\)"):
+        SceneSim([], layout, 150.0, 5, contact_timeconst=0.01)
+    stiff = SceneSim([], layout, 210.0, 7, contact_timeconst=0.0096)
+    assert np.all(stiff.model.geom_solref[:, 0] == 0.0096)
+    with pytest.raises(ValueError, match="with the same contacts"):
+        SceneSim([], layout, 210.0, 7, model_from=stiff, contact_timeconst=0.01)
