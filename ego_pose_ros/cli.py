@@ -163,6 +163,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=v._sweep_failsafe)
 
     p = verbs.add_parser(
+        "probe-policy", help="a policy's reward terms from fixed start states, step by step",
+        description="Start a policy from the same states every time (take, frame, true or "
+                    "kinematic start, drawn from a seed), run its mean action for a fixed "
+                    "number of steps with no fail-safe, and print every reward term per step: "
+                    "the training log's reward per step, without its episodes' starts and "
+                    "ends (evaluation/probe.py).")
+    _policy_on_split(p, "the shipped one", "train")
+    p.add_argument("--starts", type=int, default=150, help="start states (default 150)")
+    p.add_argument("--steps", type=int, default=15, help="control steps each (default 15)")
+    p.add_argument("--seed", type=int, default=7, help="draws the start states (default 7)")
+    p.add_argument("--takes", type=int, default=60,
+                   help="draw from the first K takes of the split (default 60; 0: all)")
+    p.add_argument("--zero-action", action="store_true",
+                   help="the policy's variant with a zero action (EgoPose: its untrained a_ref)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=v._probe_policy)
+
+    p = verbs.add_parser(
         "object-catalog", help="write an object catalog from recordings' /take/info",
         description="The objects the recordings' /take/info describe (shapes, markers), "
                     "without their poses, as the catalog object_pose_node and "

@@ -207,6 +207,16 @@ def _sweep_failsafe(args: argparse.Namespace) -> int:
 
 
 @verb
+def _probe_policy(args: argparse.Namespace) -> int:
+    from ego_pose_ros.evaluation.probe import format_probe, probe_policy
+
+    result = probe_policy(args.data, args.policy, args.split, args.kinematic, args.starts,
+                          args.steps, args.seed, args.zero_action, args.takes or None)
+    print(json.dumps(result, indent=1) if args.json else format_probe(result))
+    return 0
+
+
+@verb
 def _finetune_lambda(args: argparse.Namespace) -> int:
     from ego_pose_ros.dynamics.targets import format_lambda, lambda_distribution
 
