@@ -80,6 +80,14 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
     cross = PPOConfig.from_yaml(config / "train_policy_rfc_vio_cross_subject.yaml")
     assert dataclasses.replace(cross, split_key=single.split_key,
                                max_minutes=single.max_minutes) == single
+    # the stiff-floor run is the same recipe on other physics
+    stiff = PPOConfig.from_yaml(config / "train_policy_rfc_vio_stiff.yaml")
+    assert (stiff.env.physics_hz, stiff.env.substeps, stiff.env.contact_timeconst) == (
+        210.0, 7, 0.0096)
+    assert dataclasses.replace(
+        stiff, max_minutes=single.max_minutes,
+        env=dataclasses.replace(stiff.env, physics_hz=150.0, substeps=5,
+                                contact_timeconst=0.02)) == single
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
 
