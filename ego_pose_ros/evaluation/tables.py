@@ -121,7 +121,9 @@ def _header(meta: dict) -> list[str]:
             "policy (trained on true targets) tracking the truth under its fail-safe, "
             "poseReg the seed's "
             "PoseReg (root integrated from the first frame), poseReg_vio the same poses "
-            "placed on the VIO camera every frame (the targets the policies follow).", ""]
+            "placed on the VIO camera every frame (the targets the policies follow). Each "
+            "policy runs on the physics it was trained on (its checkpoint's rate, substeps "
+            "and contact time constant), ground_truth on ours'.", ""]
 
 
 # the policies a run's meta names (key, as the tables call it); a run may lack the last two
