@@ -43,14 +43,22 @@ def on_floor(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray) -> np
     return q
 
 
+def standing_sim(layout: JointLayout, joint_angles: np.ndarray, physics_hz: float = 150.0,
+                 substeps: int = 5, **contacts) -> SceneSim:
+    """An empty scene with the pose of these hinge angles upright at the origin, its lowest
+    sole point on the floor, at rest (``contacts``: SceneSim's ``contact_timeconst``)."""
+    sim = SceneSim([], layout, physics_hz, substeps, **contacts)
+    q = layout.compose_qpos(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]),
+                            np.asarray(joint_angles, float))
+    sim.reset(on_floor(sim.model, layout, q))
+    return sim
+
+
 def stand_seconds(layout: JointLayout, joint_angles: np.ndarray, cap_s: float = 10.0,
                   physics_hz: float = 150.0, substeps: int = 5) -> float:
     """How long (s, at most ``cap_s``) the pose with these hinge angles, upright at the
     origin, stands under PD tracking of itself."""
-    sim = SceneSim([], layout, physics_hz, substeps)
-    q = layout.compose_qpos(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]),
-                            np.asarray(joint_angles, float))
-    sim.reset(on_floor(sim.model, layout, q))
+    sim = standing_sim(layout, joint_angles, physics_hz, substeps)
     pelvis = sim.model.body("pelvis").id
     steps = int(round(cap_s * FPS))
     for t in range(steps):

@@ -35,13 +35,10 @@ def test_walk_falls_counts_and_resets(model, layout):
 def _standing_sink_mm(layout, physics_hz: float, substeps: int, timeconst: float) -> float:
     """How deep (mm) the lowest sole point of the neutral pose sits below the floor, on
     average over its second and third second of standing under PD at its own pose."""
-    from ego_pose_ros.dynamics.sim import SceneSim
-    from ego_pose_ros.dynamics.standing import on_floor
+    from ego_pose_ros.dynamics.standing import standing_sim
 
     angles = stand_pose(layout, np.zeros((1, layout.num_joints)))
-    sim = SceneSim([], layout, physics_hz, substeps, contact_timeconst=timeconst)
-    q = layout.compose_qpos(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]), angles)
-    sim.reset(on_floor(sim.model, layout, q))
+    sim = standing_sim(layout, angles, physics_hz, substeps, contact_timeconst=timeconst)
     lows = []
     for t in range(90):
         assert not sim.step(angles)
