@@ -95,14 +95,16 @@ def _confidence(path: Path) -> np.ndarray:
 
 def test_run_with_online_adaptation_beside_the_same_replay_without(tmp_path, tiny_round):
     out = tmp_path / "online"
-    summary = ea.run_online(SAMPLE, out, rate=1.0, passes=1, render=False,
+    # two passes (13 s): the first round, 2 s in, takes 4-5 s with the worker's start on a
+    # loaded machine, and one pass of 6.7 s left it unfinished when the replay ended
+    summary = ea.run_online(SAMPLE, out, rate=1.0, passes=2, render=False,
                             adapt_config=str(tiny_round), log=lambda *a, **k: None)
     a = summary["adaptation"]
     assert a["rounds"] >= 1 and a["errors"] == 0 and a["worker"] == "running", a
     # both replays are scored against the truth (a looped replay against its pass's:
     # test_online; bag_player's passes: test_bag_player)
     frames = len(read_recording(SAMPLE, images=False).image_stamps_ns)
-    assert a["frames_in"] == frames and a["frames_out"] >= 0.9 * a["frames_in"], a
+    assert a["frames_in"] == 2 * frames and a["frames_out"] >= 0.9 * a["frames_in"], a
     for key in ("E_root_first_third", "E_root_last_third", "E_root_first_third_without",
                 "E_root_last_third_without"):
         assert 0.0 < a[key] < 3.0, a
