@@ -72,7 +72,8 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
     for name, variant in (("train_policy_cross_subject.yaml", "ours"),
                           ("train_policy_egopose_cross_subject.yaml", "egopose"),
                           ("train_policy_rfc_vio_imitation_cross_subject.yaml", "ours_rfc"),
-                          ("train_policy_rfc_vio_cross_subject.yaml", "ours_rfc")):
+                          ("train_policy_rfc_vio_cross_subject.yaml", "ours_rfc"),
+                          ("train_policy_rfc_vio_stiff_cross_subject.yaml", "ours_rfc")):
         cfg = PPOConfig.from_yaml(config / name)
         assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
     # stage 2 of the cross-subject ours_rfc is the single-subject run's recipe on other takes
@@ -80,14 +81,18 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
     cross = PPOConfig.from_yaml(config / "train_policy_rfc_vio_cross_subject.yaml")
     assert dataclasses.replace(cross, split_key=single.split_key,
                                max_minutes=single.max_minutes) == single
-    # the stiff-floor run is the same recipe on other physics
-    stiff = PPOConfig.from_yaml(config / "train_policy_rfc_vio_stiff.yaml")
-    assert (stiff.env.physics_hz, stiff.env.substeps, stiff.env.contact_timeconst) == (
-        210.0, 7, 0.0096)
-    assert dataclasses.replace(
-        stiff, max_minutes=single.max_minutes,
-        env=dataclasses.replace(stiff.env, physics_hz=150.0, substeps=5,
-                                contact_timeconst=0.02)) == single
+    # the stiff-floor runs are the same recipes on other physics
+    for stiff_name, recipe in (("train_policy_rfc_vio_stiff.yaml", single),
+                               ("train_policy_rfc_vio_stiff_cross_subject.yaml", cross),
+                               ("train_policy_imitation_vio_stiff.yaml",
+                                PPOConfig.from_yaml(config / "train_policy_imitation_vio.yaml"))):
+        stiff = PPOConfig.from_yaml(config / stiff_name)
+        assert (stiff.env.physics_hz, stiff.env.substeps, stiff.env.contact_timeconst) == (
+            210.0, 7, 0.0096), stiff_name
+        assert dataclasses.replace(
+            stiff, max_minutes=recipe.max_minutes,
+            env=dataclasses.replace(stiff.env, physics_hz=150.0, substeps=5,
+                                    contact_timeconst=0.02)) == recipe, stiff_name
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
 
