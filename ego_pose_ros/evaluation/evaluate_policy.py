@@ -34,7 +34,8 @@ from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.scene.objects import SceneObject
 
 TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "success", "foot_skate_mm",
-              "penetration_mm", "fall_resets", "failsafe_resets", "force_N", "torque_Nm")
+              "penetration_mm", "fall_resets", "failsafe_resets", "force_N", "torque_Nm",
+              "root_cm", "tilt_deg", "yaw_deg")
 
 
 def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,

@@ -16,6 +16,11 @@ plain arrays; :func:`evaluate_motion` computes them all from two qpos sequences.
   frame pairs where it is in contact (below CONTACT_HEIGHT_M in both frames).
 - ground penetration: mean over frames of how far the lowest sole point is below the floor
   (mm; 0 for a frame above it).
+- where E_root lies (:func:`root_errors`): root_cm, the mean distance of the root from the
+  truth's (cm); tilt_deg, the mean angle between their up axes; yaw_deg, the mean absolute
+  heading difference. E_root's translation column is t - R R_hat^T t_hat, so an orientation
+  error of theta (rad) adds about theta * |t_hat| to it: a root 5 m from the world origin
+  turns one degree of tilt or yaw into about 0.09, as much as 9 cm of position error.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from ego_pose_ros.humanoid.layout import JointLayout
 
 CONTACT_HEIGHT_M = 0.02
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "foot_skate_mm",
-               "penetration_mm")
+               "penetration_mm", "root_cm", "tilt_deg", "yaw_deg")
 
 
 def _same_length(name: str, a: np.ndarray, b: np.ndarray) -> None:
@@ -56,6 +61,19 @@ def e_root(M: np.ndarray, M_hat: np.ndarray) -> float:
     _same_length("E_root", M, M_hat)
     diff = np.eye(4) - M @ np.linalg.inv(M_hat)
     return float(np.linalg.norm(diff, ord="fro", axis=(1, 2)).mean())
+
+
+def root_errors(M: np.ndarray, M_hat: np.ndarray) -> dict[str, float]:
+    """E_root's parts in units a reader can picture (both (T, 4, 4)): the mean root position
+    error (cm), tilt error (deg, between the up axes) and absolute heading error (deg, of the
+    forward axes projected on the floor)."""
+    _same_length("root_errors", M, M_hat)
+    R, R_hat = M[:, :3, :3], M_hat[:, :3, :3]
+    up = np.clip(np.einsum("ti,ti->t", R[:, :, 2], R_hat[:, :, 2]), -1.0, 1.0)
+    heading = np.arctan2(R[:, 1, 0], R[:, 0, 0]) - np.arctan2(R_hat[:, 1, 0], R_hat[:, 0, 0])
+    return {"root_cm": float(np.linalg.norm(M[:, :3, 3] - M_hat[:, :3, 3], axis=1).mean() * 100),
+            "tilt_deg": float(np.degrees(np.arccos(up)).mean()),
+            "yaw_deg": float(np.degrees(np.abs(np.angle(np.exp(1j * heading)))).mean())}
 
 
 def e_joint(p: np.ndarray, p_hat: np.ndarray) -> float:
@@ -124,6 +142,7 @@ def evaluate_motion(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray
         "E_mpjpe": e_mpjpe_mm(est.body_pos[:, layout.mpjpe_ids], gt.body_pos[:, layout.mpjpe_ids]),
         "foot_skate_mm": foot_skate_mm(foot_points(layout, est.site_pos)),
         "penetration_mm": penetration_mm(est.site_pos[:, layout.foot_site_ids]),
+        **root_errors(M, M_hat),
     }
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from ego_pose_ros.dataset.takes import INTERACTIONS
 from ego_pose_ros.dataset.takes import REPORT_ORDER as ACTIONS
-from ego_pose_ros.evaluation.rows import ABLATION_ROWS, EXTRA_KEYS, MAIN_KEYS, METHODS
+from ego_pose_ros.evaluation.rows import ABLATION_ROWS, EXTRA_KEYS, MAIN_KEYS, METHODS, ROOT_KEYS
 
 
 def _fmt(v) -> str:
@@ -34,6 +34,25 @@ def _extra_table(block: dict, actions: list[str]) -> list[str]:
                 lines.append(f"| {m} | {a} | {r['takes']} | "
                              + " | ".join(_fmt(r[k]) for k in EXTRA_KEYS) + " |")
     return lines
+
+
+def _root_section(block: dict, actions: list[str]) -> list[str]:
+    """E_root's parts per method and action, where the run measured them (results.json files
+    from before they were have none)."""
+    if not any("root_cm" in r for rows in block.values() for r in rows.values()):
+        return []
+    lines = ["## Where the root error lies", "",
+             "The root's mean position error (cm), tilt (deg, between the up axes) and heading "
+             "error (deg). E_root weighs an orientation error by the root's distance from the "
+             "world origin (its translation column is t - R R_hat^T t_hat): one degree at 5 m "
+             "counts about as much as 9 cm (evaluation/metrics.py, root_errors).", "",
+             "| method | " + " | ".join(f"{a} {k}" for a in actions
+                                       for k in ("E_root", *ROOT_KEYS)) + " |",
+             "|" + " --- |" * (1 + 4 * len(actions))]
+    for m, rows in block.items():
+        lines.append(f"| {m} | " + " | ".join(_fmt(rows.get(a, {}).get(k)) for a in actions
+                                               for k in ("E_root", *ROOT_KEYS)) + " |")
+    return lines + [""]
 
 
 def checks(result: dict) -> list[str]:
@@ -115,7 +134,9 @@ def _header(meta: dict) -> list[str]:
             "pelvis under 0.3 m), failsafe_resets (resets per take by the fail-safe: root "
             "tilt against the VIO-placed kinematic pose, head camera against VIO), force_N "
             "and torque_Nm (the mean residual force and torque on the root per frame, "
-            "ours_rfc's external help; zero for the others). Rows: "
+            "ours_rfc's external help; zero for the others), root_cm, tilt_deg and yaw_deg "
+            "(E_root's parts: the root's position error in cm, tilt and heading errors in "
+            "degrees). Rows: "
             "ground_truth is PD tracking of the true poses (no policy, no fail-safe: its "
             "fall_resets say how performable the truth is), ground_truth_policy an imitation "
             "policy (trained on true targets) tracking the truth under its fail-safe, "
@@ -210,7 +231,7 @@ def format_results(result: dict) -> str:
     lines = [*_header(meta),
              "## Held-out subjects (cross_subject_split)"
              if meta.get("split_key") == "cross_subject_split" else "## Single-subject", "",
-             *_main_table(single, actions), "",
+             *_main_table(single, actions), "", *_root_section(single, actions),
              *_cross_section(result, methods), *_ablation_section(result)]
     if meta.get("media"):
         lines += ["## Videos and strips", "",

@@ -70,10 +70,14 @@ def test_every_method_and_table_has_its_numbers(evaluated):
     assert on_disk["ablation"]["full_lambda"]["push"] == on_disk["ours_finetuned"]["push"]
     text = (out / "RESULTS.md").read_text()
     assert text.startswith("# Benchmark results") and "`test`" in text
-    for heading in ("## Single-subject", "## Cross-subject", "## Ablation",
-                    "## What the tables show"):
+    for heading in ("## Single-subject", "## Where the root error lies", "## Cross-subject",
+                    "## Ablation", "## What the tables show"):
         assert heading in text
     assert f"{result['ours']['sit']['E_root']:.3f}" in text
+    # E_root's parts: placed on VIO, the regressor's root is nearer the truth's
+    vio, seed = on_disk["poseReg_vio"]["overall"], on_disk["poseReg"]["overall"]
+    assert 0.0 <= vio["root_cm"] < seed["root_cm"] and 0.0 <= vio["tilt_deg"] < 90.0
+    assert f"{seed['root_cm']:.3f}" in text.split("## Where the root error lies")[1]
     # a video and a strip of each ablation take, linked from RESULTS.md
     media = on_disk["meta"]["media"]
     assert sorted(media) == ["media/take_0000_sit.jpg", "media/take_0000_sit.mp4",

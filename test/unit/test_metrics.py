@@ -35,6 +35,27 @@ def test_known_root_rotation_and_translation():
     assert M.e_root(shifted, gt) == pytest.approx(0.5)  # the translation's length
 
 
+def test_root_errors_split_e_root_into_centimetres_and_degrees():
+    gt = transforms(np.zeros((2, 3)), [[5.0, 0.0, 0.9], [5.0, 0.0, 0.9]])
+    moved = transforms(np.zeros((2, 3)), [[5.0, 0.03, 0.9], [5.0, 0.03, 0.9]])
+    assert M.root_errors(moved, gt) == pytest.approx(
+        {"root_cm": 3.0, "tilt_deg": 0.0, "yaw_deg": 0.0})
+    # one degree of yaw in place, 5 m from the origin: E_root about as large as 9 cm makes
+    deg = np.radians(1.0)
+    turned = transforms([[0.0, 0.0, deg], [0.0, 0.0, -deg]], [[5.0, 0.0, 0.9]] * 2)
+    assert M.root_errors(turned, gt) == pytest.approx(
+        {"root_cm": 0.0, "tilt_deg": 0.0, "yaw_deg": 1.0})
+    # ||I - R||_F = 2 sqrt(2) sin(theta / 2); |(I - R) t| = 2 |t_xy| sin(theta / 2)
+    assert M.e_root(turned, gt) == pytest.approx(np.sin(deg / 2) * np.sqrt(8 + 4 * 25), rel=1e-6)
+    tilted = transforms([[np.radians(5.0), 0.0, 0.0]] * 2, [[5.0, 0.0, 0.9]] * 2)
+    out = M.root_errors(tilted, gt)
+    assert out["tilt_deg"] == pytest.approx(5.0) and out["yaw_deg"] == pytest.approx(0.0)
+    # headings that wrap around +-180 degrees are 2 degrees apart, not 358
+    a = transforms([[0.0, 0.0, np.radians(179.0)]], [[0.0, 0.0, 0.0]])
+    b = transforms([[0.0, 0.0, np.radians(-179.0)]], [[0.0, 0.0, 0.0]])
+    assert M.root_errors(a, b)["yaw_deg"] == pytest.approx(2.0)
+
+
 def test_joint_angle_and_velocity_errors():
     gt = np.zeros((10, 8))
     est = gt.copy()
@@ -107,5 +128,6 @@ def test_evaluate_motion_on_the_humanoid(model, layout, retargeted):
     out = M.evaluate_motion(model, layout, lifted, gt, 30.0)
     assert out["E_mpjpe"] == pytest.approx(20.0)
     assert out["E_root"] == pytest.approx(0.02)
+    assert out["root_cm"] == pytest.approx(2.0) and out["tilt_deg"] == pytest.approx(0, abs=1e-5)
     assert out["E_joint"] == 0.0
     assert out["penetration_mm"] <= same["penetration_mm"]
