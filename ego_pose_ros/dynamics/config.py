@@ -24,6 +24,12 @@ class EnvConfig:
     # fifth of the frames; two physics steps is the stiffest MuJoCo keeps stable (see
     # docs/PERFORMANCE.md for what a stiffer contact measured)
     contact_timeconst: float = 0.02
+    # sliding friction of a movable object (the box) against whatever it touches, the floor
+    # and the hands (SceneSim: its geoms take precedence). MuJoCo's default 1.0 (and
+    # checkpoints from before it) tips a 1.07 m box pushed at hand height over instead of
+    # sliding it (it slides first only below depth / (2 height), 0.32 for the box at 1 m), so
+    # the captured pushes could not be performed; see docs/PERFORMANCE.md
+    box_friction: float = 1.0
     start_frames: tuple = ()  # draw the start among these frames only (empty: any frame)
     # share of episodes that start from the kinematic pose of the frame (moving with the
     # kinematic velocities, placed at the true root position and heading) instead of the

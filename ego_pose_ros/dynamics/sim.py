@@ -19,6 +19,8 @@ from ego_pose_ros.scene.objects import SceneObject
 
 # solref's time constant (s) of every contact as the scene is built: MuJoCo's default
 MUJOCO_CONTACT_TIMECONST = 0.02
+# a geom's sliding friction as the scene is built: MuJoCo's default
+MUJOCO_FRICTION = 1.0
 
 
 def _bounding_box(obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
@@ -34,12 +36,15 @@ class SceneSim:
     def __init__(self, objects: list[SceneObject], layout: JointLayout,
                  physics_hz: float = 150.0, substeps: int = 5,
                  model_from: "SceneSim | None" = None,
-                 contact_timeconst: float = MUJOCO_CONTACT_TIMECONST):
+                 contact_timeconst: float = MUJOCO_CONTACT_TIMECONST,
+                 box_friction: float = MUJOCO_FRICTION):
         """``model_from``: a simulation of the same scene whose (read-only) model this one
         shares, with its own state; building a scene's model costs 16 ms and 2.3 MB, its
         state 1 ms and 0.6 MB. ``contact_timeconst``: solref's time constant (s) of every
         contact, at least two physics steps (the stiffest contact MuJoCo keeps stable; below
-        that it would clamp it)."""
+        that it would clamp it). ``box_friction``: the sliding friction of every movable
+        object's geoms, which take precedence (MuJoCo's geom priority) in each contact they
+        make, with the floor and with the hands."""
         if abs(substeps / physics_hz - 1 / 30) > 1e-9:
             raise ValueError(f"{substeps} substeps at {physics_hz} Hz make a control step of "
                              f"{substeps / physics_hz:.4f} s; expected 1/30 s")
@@ -47,12 +52,15 @@ class SceneSim:
             raise ValueError(f"contact_timeconst must be at least two physics steps "
                              f"({2.0 / physics_hz:.5f} s at {physics_hz:g} Hz), found "
                              f"{contact_timeconst:g} s")
+        if not box_friction > 0:
+            raise ValueError(f"box_friction must be > 0, found {box_friction!r}")
         self.objects = list(objects)
         self.layout = layout
         if model_from is not None:
             if (model_from.names != self.names or model_from.tracker.substeps != substeps
                     or model_from.model.opt.timestep != 1.0 / physics_hz
-                    or model_from.contact_timeconst != contact_timeconst):
+                    or model_from.contact_timeconst != contact_timeconst
+                    or model_from.box_friction != box_friction):
                 raise ValueError("model_from must simulate the same objects at the same rate "
                                  "with the same contacts")
             self.model, self.object_layout = model_from.model, model_from.object_layout
@@ -60,7 +68,13 @@ class SceneSim:
             self.model, self.object_layout = build_scene(self.objects)
             self.model.opt.timestep = 1.0 / physics_hz
             self.model.geom_solref[:, 0] = contact_timeconst
-        self.contact_timeconst = contact_timeconst
+            if box_friction != MUJOCO_FRICTION:  # else the scene as built, bit for bit
+                movable = [self.object_layout.body_ids[i] for i, o in enumerate(self.objects)
+                           if o.movable]
+                geoms = np.isin(self.model.geom_bodyid, movable)
+                self.model.geom_friction[geoms, 0] = box_friction
+                self.model.geom_priority[geoms] = 1
+        self.contact_timeconst, self.box_friction = contact_timeconst, box_friction
         self.tracker = PDTracker(self.model, layout, substeps, servo=True)
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
@@ -74,7 +88,7 @@ class SceneSim:
                    model_from: "SceneSim | None" = None) -> "SceneSim":
         """The scene simulated with an EnvConfig's physics (rate, substeps, contacts)."""
         return cls(objects, layout, config.physics_hz, config.substeps, model_from,
-                   config.contact_timeconst)
+                   config.contact_timeconst, config.box_friction)
 
     def place_fixed(self, obj: SceneObject) -> None:
         """Move the fixed object ``obj.name`` to ``obj``'s position and yaw. The model is this

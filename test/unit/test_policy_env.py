@@ -108,6 +108,31 @@ def test_the_contact_is_the_configs_in_training_and_at_test_and_old_checkpoints_
         assert sim.model.opt.timestep == pytest.approx(1 / 210)
 
 
+def test_the_box_friction_is_the_configs_and_old_checkpoints_keep_mujocos(refs, layout):
+    from ego_pose_ros.dynamics.policy import PolicyRunner
+    from ego_pose_ros.scene.objects import SceneObject
+
+    old = EnvConfig().to_dict()
+    del old["box_friction"]  # a checkpoint written before the field
+    assert EnvConfig.from_dict(old).box_friction == 1.0
+    push = next(i for i, r in enumerate(refs) if r.action == "push")
+    sliding = EnvConfig(box_friction=0.25)
+    env = EgoPoseEnv(refs, layout, "ours", sliding)
+    env.reset(options={"take": push, "frame": 10})
+    runner = PolicyRunner(None, layout, sliding)
+    runner.reset(refs[push].kin_qpos[0],
+                 [SceneObject.from_description(d) for d in refs[push].objects])
+    for sim in (env.sim, runner.sim):
+        box = sim.model.body("box").id
+        mine = sim.model.geom_bodyid == box
+        assert mine.any() and np.all(sim.model.geom_friction[mine, 0] == 0.25)
+        assert np.all(sim.model.geom_priority[mine] == 1)  # its friction in every contact
+        assert np.all(sim.model.geom_friction[~mine, 0] == 1.0)
+    default = EgoPoseEnv(refs, layout, "ours", EnvConfig())
+    default.reset(options={"take": push, "frame": 10})
+    assert np.all(default.sim.model.geom_priority == 0)  # the scene as built
+
+
 def test_env_invariants(refs, layout):
     env = EgoPoseEnv(refs, layout, "ours")
     assert env.dt == pytest.approx(1 / 30)

@@ -93,6 +93,17 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
             stiff, max_minutes=recipe.max_minutes,
             env=dataclasses.replace(stiff.env, physics_hz=150.0, substeps=5,
                                     contact_timeconst=0.02)) == recipe, stiff_name
+    # the sliding-box runs are the stiff-floor recipes with a box that slides
+    for box_name, stiff_name in (("train_policy_rfc_vio_box.yaml",
+                                  "train_policy_rfc_vio_stiff.yaml"),
+                                 ("train_policy_imitation_vio_box.yaml",
+                                  "train_policy_imitation_vio_stiff.yaml")):
+        box = PPOConfig.from_yaml(config / box_name)
+        stiff = PPOConfig.from_yaml(config / stiff_name)
+        assert (box.env.box_friction, stiff.env.box_friction) == (0.25, 1.0), box_name
+        assert dataclasses.replace(
+            box, max_minutes=stiff.max_minutes,
+            env=dataclasses.replace(box.env, box_friction=1.0)) == stiff, box_name
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
 
