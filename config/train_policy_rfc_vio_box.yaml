@@ -13,7 +13,7 @@ seed: 0
 workers: 2
 samples_per_iter: 16384
 iterations: 3000
-max_minutes: 62.0
+max_minutes: 80.0
 epochs: 5
 minibatch: 4096
 gamma: 0.95
