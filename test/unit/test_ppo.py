@@ -73,7 +73,8 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
                           ("train_policy_egopose_cross_subject.yaml", "egopose"),
                           ("train_policy_rfc_vio_imitation_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_rfc_vio_cross_subject.yaml", "ours_rfc"),
-                          ("train_policy_rfc_vio_stiff_cross_subject.yaml", "ours_rfc")):
+                          ("train_policy_rfc_vio_stiff_cross_subject.yaml", "ours_rfc"),
+                          ("train_policy_rfc_vio_box_cross_subject.yaml", "ours_rfc")):
         cfg = PPOConfig.from_yaml(config / name)
         assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
     # stage 2 of the cross-subject ours_rfc is the single-subject run's recipe on other takes
@@ -97,7 +98,9 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
     for box_name, stiff_name in (("train_policy_rfc_vio_box.yaml",
                                   "train_policy_rfc_vio_stiff.yaml"),
                                  ("train_policy_imitation_vio_box.yaml",
-                                  "train_policy_imitation_vio_stiff.yaml")):
+                                  "train_policy_imitation_vio_stiff.yaml"),
+                                 ("train_policy_rfc_vio_box_cross_subject.yaml",
+                                  "train_policy_rfc_vio_stiff_cross_subject.yaml")):
         box = PPOConfig.from_yaml(config / box_name)
         stiff = PPOConfig.from_yaml(config / stiff_name)
         assert (box.env.box_friction, stiff.env.box_friction) == (0.25, 1.0), box_name
