@@ -47,9 +47,9 @@ CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
 # benchmark's "ours" row
 OURS_CHECKPOINT = CHECKPOINT_DIR / "policy_ours.pt"
 # what the physics node, `ego_pose run` and fine-tuning use unless told otherwise: the best
-# shipped policy (ours with residual root forces and VIO in its state, on the stiffer floor;
-# its card says how it compares)
-DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours_rfc_vio_stiff.pt"
+# shipped policy (ours with residual root forces and VIO in its state, on the stiffer floor
+# with a box that slides; its card says how it compares)
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours_rfc_vio_box.pt"
 
 
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
