@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -43,7 +44,8 @@ from ego_pose_ros.dynamics import targets
 from ego_pose_ros.dynamics.failsafe import OFF
 from ego_pose_ros.dynamics.loop import run_take
 from ego_pose_ros.dynamics.policy import OURS_CHECKPOINT, PolicyRunner
-from ego_pose_ros.dynamics.reference import TakeReference, object_estimates, reference_paths
+from ego_pose_ros.dynamics.reference import (TakeReference, checkpoint_digest, object_estimates,
+                                             reference_paths)
 from ego_pose_ros.dynamics.run_state import plain_values
 from ego_pose_ros.evaluation.bench import machine
 from ego_pose_ros.evaluation.finetune_curves import finetune_cost, write_curves
@@ -116,6 +118,11 @@ class Harness:
         # the ground truth is (a fall puts it back on the truth of that frame)
         self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
             self.runners["ours"].env_config, failsafe=OFF))
+        # the models behind each cached take: a rerun into OUT with another checkpoint
+        # recomputes the take instead of keeping the old model's rows
+        self.digests = {name: checkpoint_digest(p) for name, p in (
+            ("ours", self.policy), ("egopose", self.egopose), ("ours_rfc", self.rfc),
+            ("ground_truth_policy", imitation), ("kinematic", kinematic)) if p}
 
     @functools.cached_property
     def pretrained(self) -> dict:
@@ -148,10 +155,16 @@ class Harness:
         poses = cache.with_suffix(".qpos.npz")
         if cache.is_file() and poses.is_file():
             cached = json.loads(cache.read_text())
+            made_by = cached.get("checkpoints", {})
             if set(variants) <= set(cached.get("ablation", {})) and "ground_truth" in cached \
                     and set(self.runners) <= set(cached) and (
-                        self.imitation is None or "ground_truth_policy" in cached):
+                        self.imitation is None or "ground_truth_policy" in cached) and all(
+                        made_by.get(k) == v for k, v in self.digests.items()) and (
+                        "kinematic" in self.digests or "kinematic" not in made_by):
                 return cached
+            if made_by.get("ours", self.digests["ours"]) != self.digests["ours"]:
+                # fine-tuned from another policy: tune again
+                shutil.rmtree(self.out / "finetuned" / path.name, ignore_errors=True)
         ref = TakeReference.load(ref_path)
         objects = [SceneObject.from_description(d) for d in ref.objects]
         estimates = object_estimates(path, self.layout, self.data_dir / "cache" / "objects")
@@ -202,7 +215,8 @@ class Harness:
             rows["ours_finetuned"] = ablation["full_lambda"]
             trajectories["ours_finetuned"] = trajectories.pop("finetuned_full_lambda")
         entry = {"id": ref.take_id, "action": ref.action, **rows,
-                 "ablation": {k: v for k, v in ablation.items() if k in variants}}
+                 "ablation": {k: v for k, v in ablation.items() if k in variants},
+                 "checkpoints": self.digests}
         save_arrays_atomic(poses, trajectories, compressed=True)
         write_text_atomic(cache, json.dumps(entry, indent=1))
         return entry

@@ -118,6 +118,34 @@ def test_a_rerun_reuses_the_fine_tuned_checkpoints(evaluated, sample_data):
     assert again["ours_finetuned"] == result["ours_finetuned"]
 
 
+def test_a_rerun_with_another_checkpoint_recomputes_its_rows(evaluated, sample_data, tmp_path):
+    import shutil
+
+    from ego_pose_ros.dynamics.ppo import PPOConfig
+    from ego_pose_ros.dynamics.reference import checkpoint_digest, reference_paths
+    from ego_pose_ros.dynamics.train import train_policy
+
+    first, result = evaluated
+    out = tmp_path / "out"
+    shutil.copytree(first, out)
+    other = tmp_path / "rfc_seed1.pt"
+    train_policy(reference_paths(sample_data, None), other, PPOConfig(
+        variant="ours_rfc", seed=1, workers=0, samples_per_iter=256, iterations=1, epochs=1,
+        minibatch=128, value_warmup_iters=0, env=EnvConfig(horizon=10), hidden=(32, 32)),
+        log=lambda *_: None)
+    tuned = {p: p.stat().st_mtime_ns for p in (out / "finetuned").rglob("*.pt")}
+    again = B.evaluate_benchmark(sample_data, out, B.BenchmarkConfig(
+        split="all", actions=("sit", "push"), finetune_enabled=False, media=False),
+        log=lambda *_: None, rfc=other)
+    for entry in again["per_take"]:
+        assert entry["checkpoints"]["ours_rfc"] == checkpoint_digest(other)
+        assert entry["checkpoints"]["ours"] == checkpoint_digest(result["meta"]["policy"])
+    assert again["ours_rfc"]["overall"] != result["ours_rfc"]["overall"]
+    assert again["ours"]["overall"] == result["ours"]["overall"]  # the same model's numbers
+    # ours did not change, so its fine-tunings stay
+    assert {p: p.stat().st_mtime_ns for p in tuned} == tuned
+
+
 def test_an_unknown_action_is_named(sample_data, tmp_path):
     with pytest.raises(ValueError, match="actions must be among"):
         B.evaluate_benchmark(sample_data, tmp_path, B.BenchmarkConfig(actions=("dance",)))
