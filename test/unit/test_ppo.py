@@ -107,6 +107,12 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
         assert dataclasses.replace(
             box, max_minutes=stiff.max_minutes,
             env=dataclasses.replace(box.env, box_friction=1.0)) == stiff, box_name
+    # the looser head test is the shipped run's recipe with the fail-safe's head at 0.7 m
+    box = PPOConfig.from_yaml(config / "train_policy_rfc_vio_box.yaml")
+    head = PPOConfig.from_yaml(config / "train_policy_rfc_vio_box_head07.yaml")
+    assert head.env.failsafe.max_head_m == 0.7
+    assert dataclasses.replace(head, max_minutes=box.max_minutes, env=dataclasses.replace(
+        head.env, failsafe=box.env.failsafe)) == box
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
 
