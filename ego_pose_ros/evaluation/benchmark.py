@@ -123,6 +123,7 @@ class Harness:
         self.digests = {name: checkpoint_digest(p) for name, p in (
             ("ours", self.policy), ("egopose", self.egopose), ("ours_rfc", self.rfc),
             ("ground_truth_policy", imitation), ("kinematic", kinematic)) if p}
+        self.digests.setdefault("kinematic", "shipped")
 
     @functools.cached_property
     def pretrained(self) -> dict:
@@ -159,8 +160,7 @@ class Harness:
             if set(variants) <= set(cached.get("ablation", {})) and "ground_truth" in cached \
                     and set(self.runners) <= set(cached) and (
                         self.imitation is None or "ground_truth_policy" in cached) and all(
-                        made_by.get(k) == v for k, v in self.digests.items()) and (
-                        "kinematic" in self.digests or "kinematic" not in made_by):
+                        made_by.get(k) == v for k, v in self.digests.items()):
                 return cached
             if made_by.get("ours", self.digests["ours"]) != self.digests["ours"]:
                 # fine-tuned from another policy: tune again
