@@ -96,6 +96,10 @@ class FinetuneConfig:
     (otherwise the output holds the weights the run started from)."""
     lambda_scale: float = MEASURED_LAMBDA_SCALE
     """k_lambda of lambda_t = exp(-k_lambda |gap|^2), (s/m)^2 (the seed's: 0.1)."""
+    head_position_scale: float = rw.K_HEAD_POSITION
+    """r_hp's scale, m^-2 (the seed's 10 scores a 10 cm head error 0.90)."""
+    head_orientation_scale: float = rw.K_HEAD_ORIENTATION
+    """r_hq's scale, rad^-2 (the seed's 10)."""
     ppo: PPOConfig = field(default_factory=lambda: FINETUNE_PPO)
     """The optimiser's settings (dynamics/ppo.py; a nested mapping ``ppo:`` in a config
     file): ``ppo.env.horizon`` is the episode window, ``ppo.max_minutes`` the budget of one
@@ -202,7 +206,9 @@ class FinetuneEnv(gym.Env):
         if self._mean is not None:
             prior = self._prior if self._prior is not None else self.prior_mean(self._prev_obs)
         out = rw.finetune_terms(pos, quat, vel, local, g.vio_position[t], g.vio_quat[t],
-                                g.vio_linear_velocity[t], g.kin_local_quat[t], self._mean, prior)
+                                g.vio_linear_velocity[t], g.kin_local_quat[t], self._mean, prior,
+                                self.config.head_position_scale,
+                                self.config.head_orientation_scale)
         if share is not None:
             out["r_rfc"] = float(act.rfc_term(share))
         out["head_error_m"] = float(np.linalg.norm(pos - g.vio_position[t]))

@@ -117,16 +117,20 @@ def total(terms: dict, weights: RewardWeights):
 
 
 def finetune_terms(head_pos, head_quat_wxyz, head_vel, local_quat, vio_pos, vio_quat_wxyz,
-                   vio_vel, kin_local_quat, mean=None, prior=None) -> dict[str, float]:
+                   vio_vel, kin_local_quat, mean=None, prior=None,
+                   k_hp: float = K_HEAD_POSITION,
+                   k_hq: float = K_HEAD_ORIENTATION) -> dict[str, float]:
     """Fine-tuning's terms of one control step (dynamics/finetune.py's docstring): the
     simulated head camera's position, orientation and velocity (camera frame) against VIO's,
     the body rotations against the kinematic pose's (``local_quat``: x y z w), and the
-    policy's mean action against the pretrained one's (r_a is 1 where either is None)."""
+    policy's mean action against the pretrained one's (r_a is 1 where either is None).
+    ``k_hp`` and ``k_hq``: r_hp's and r_hq's scales (FinetuneConfig's; the seed's 10 by
+    default)."""
     r_a = 1.0 if mean is None or prior is None else float(
         np.exp(-K_ACTION * np.sum((np.asarray(mean) - np.asarray(prior)) ** 2)))
     return {
-        "r_hp": float(np.exp(-K_HEAD_POSITION * _squared_norm(vio_pos, head_pos, 1))),
-        "r_hq": float(np.exp(-K_HEAD_ORIENTATION * float(rotation_angle(
+        "r_hp": float(np.exp(-k_hp * _squared_norm(vio_pos, head_pos, 1))),
+        "r_hq": float(np.exp(-k_hq * float(rotation_angle(
             np.asarray(vio_quat_wxyz)[_XYZW], np.asarray(head_quat_wxyz)[_XYZW])) ** 2)),
         "r_hv": float(np.exp(-K_HEAD_VELOCITY * _squared_norm(vio_vel, head_vel, 1))),
         "r_p_kin": float(np.exp(-K_POSE * np.sum(rotation_angle(local_quat,

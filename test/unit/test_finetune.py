@@ -56,7 +56,8 @@ def test_weights_subsets_and_the_reward_formula(target, layout, pretrained):
     assert sum(w.values()) == pytest.approx(1.0) and w["r_a"] == 0.0
     assert w["r_hp"] == pytest.approx(0.5)
     payload = pol.load(pretrained)
-    config = F.FinetuneConfig(lambda_scale=0.5)
+    assert F.FinetuneConfig().head_position_scale == 10.0  # the seed's
+    config = F.FinetuneConfig(lambda_scale=0.5, head_position_scale=40.0)
     env = F.FinetuneEnv(target, layout, payload, config)
     obs, _ = env.reset(seed=0, options={"frame": 20})
     # the start puts the kinematic pose's camera where VIO is
@@ -68,7 +69,7 @@ def test_weights_subsets_and_the_reward_formula(target, layout, pretrained):
     terms = info["reward_terms"]
     assert terms["r_a"] == pytest.approx(1.0)
     assert all(0 < terms[k] <= 1 for k in F.FT_TERMS)
-    assert terms["head_error_m"] == pytest.approx(np.sqrt(-np.log(terms["r_hp"]) / 10))
+    assert terms["head_error_m"] == pytest.approx(np.sqrt(-np.log(terms["r_hp"]) / 40))
     lam = np.exp(-0.5 * target.velocity_gap[21])
     assert info["lambda"] == pytest.approx(lam)
     expect = (0.3 * terms["r_hp"] + 0.2 * terms["r_hq"] + 0.1 * terms["r_hv"]
