@@ -224,6 +224,14 @@ def test_the_shipped_configs_nest_the_environment_and_the_optimiser(tmp_path):
     assert dataclasses.replace(sharp, max_minutes=vio.max_minutes,
                                env=dataclasses.replace(sharp.env, root_position_scale=45.0)) == vio
     assert FinetuneConfig.from_yaml(config / "finetune.yaml") == FinetuneConfig()
+    # the longer fine-tuning differs from the default in its optimiser's step, batch and
+    # stopping rule only
+    long = FinetuneConfig.from_yaml(config / "finetune_long.yaml")
+    assert (long.ppo.policy_lr, long.ppo.max_minutes, long.ppo.samples_per_iter) == (1e-4, 5.0,
+                                                                                     4096)
+    assert dataclasses.replace(long, ppo=dataclasses.replace(
+        long.ppo, policy_lr=2e-5, max_minutes=3.0, samples_per_iter=2048, minibatch=512,
+        plateau_iters=10)) == FinetuneConfig()
     assert FinetuneConfig().ppo.env.horizon == 60
     bad = tmp_path / "bad.yaml"
     bad.write_text("env:\n  horizon: 10\n  failsafe:\n    tilt: 5.0\n")
