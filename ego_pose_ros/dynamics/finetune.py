@@ -8,7 +8,7 @@ frame t of the recording:
     r_hq  = exp(-10 |h_q_hat (-) h_q|^2)          head camera orientation (rad)
     r_hv  = exp(-0.1 |h_v_hat - h_v|^2)           head camera linear velocity, camera frame
     r_p'  = exp(-5 sum_j |q_bar_j (-) q_j|^2)     body rotations near the kinematic pose
-    r_a   = exp(-1.0 |mu_tilde - mu|^2)           the policy's mean near the pretrained one's
+    r_a   = exp(-1.0 |mu_tilde - a|^2)            the action taken near the pretrained mean
     lambda_t = exp(-k_lambda |h_lv_hat - h_lv|^2) the regressor's own head linear velocity
                                                   (camera frame, its dead-reckoned pose)
                                                   against VIO's
@@ -17,11 +17,12 @@ frame t of the recording:
 (ours_rfc keeps its force term: (1 - RFC_WEIGHT) r + RFC_WEIGHT r_rfc.) Weights (ours): head
 position 0.3, rotation 0.2, velocity 0.1, kinematic 0.2, action 0.2. lambda_t says how far the
 regressor's motion agrees with VIO's: where it does, the body should stay near the kinematic
-pose; where it does not, near what the pretrained policy would do. The seed's k_lambda = 0.1
-makes lambda_t about 1 for any gap under 0.5 m/s; ``lambda_scale`` is measured on the data
-instead (``ego_pose finetune-lambda``: the distribution of the gap per action). The kinematic
-pose the body follows is VIO-placed every frame, so its own head moves as VIO does: the gap
-is measured on the regressor's dead-reckoned pose, the motion the regressor itself predicts.
+pose; where it does not, near what the pretrained policy would do. r_a is scored on the action
+taken (a, not the mean it was drawn about: PPO's gradient reaches a reward only through the
+action). The seed's k_lambda = 0.1 makes lambda_t about 1 for any gap under 0.5 m/s;
+``lambda_scale`` is measured on the data (``ego_pose finetune-lambda``). The kinematic pose is
+VIO-placed every frame, so its own head moves as VIO does: the gap is measured on the
+regressor's dead-reckoned pose, the motion the regressor itself predicts.
 
 ``terms`` selects a subset for the ablations (the weights of the others are dropped and the
 rest renormalised to sum 1) and ``adaptive_lambda: false`` weights r_p' and r_a without
@@ -70,8 +71,7 @@ from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
 
 # Fine-tuning's optimiser: 2,048 samples an iteration in windows of 2 s, a small policy step
-# (the pretrained policy is the start and r_a's prior), at most 3 minutes or until the reward
-# stops rising.
+# (the pretrained policy is r_a's prior), at most 3 minutes or until the reward stops rising.
 FINETUNE_PPO = PPOConfig(samples_per_iter=2048, iterations=400, max_minutes=3.0, epochs=5,
                          minibatch=512, policy_lr=2e-5, value_lr=3e-4, value_warmup_iters=2,
                          checkpoint_every=20, threads=2, plateau_iters=10, plateau_tol=0.002,
@@ -98,8 +98,7 @@ class FinetuneConfig:
     """k_lambda of lambda_t = exp(-k_lambda |gap|^2), (s/m)^2 (the seed's: 0.1)."""
     head_position_scale: float = rw.K_HEAD_POSITION
     """r_hp's scale, m^-2 (the seed's 10 scores a 10 cm head error 0.90)."""
-    head_orientation_scale: float = rw.K_HEAD_ORIENTATION
-    """r_hq's scale, rad^-2 (the seed's 10)."""
+    head_orientation_scale: float = rw.K_HEAD_ORIENTATION  # r_hq's, rad^-2 (the seed's 10)
     ppo: PPOConfig = field(default_factory=lambda: FINETUNE_PPO)
     """The optimiser's settings (dynamics/ppo.py; a nested mapping ``ppo:`` in a config
     file): ``ppo.env.horizon`` is the episode window, ``ppo.max_minutes`` the budget of one
@@ -173,8 +172,8 @@ class FinetuneEnv(gym.Env):
         return self.runner.mean(self.runner.norm(np.asarray(obs, float)))
 
     def observe_policy_mean(self, mean: np.ndarray, prior: np.ndarray | None = None) -> None:
-        """The mean of the policy being trained at the current observation (for r_a), and
-        the pretrained one's there where the caller has it (a batch computes it at once)."""
+        """A training rollout's policy mean here (r_a is then scored on the step's action),
+        and the pretrained one's where the caller has it (a batch computes it at once)."""
         self._mean = np.asarray(mean, float)
         self._prior = prior
 
@@ -193,8 +192,7 @@ class FinetuneEnv(gym.Env):
         return self._obs, {"frame": start}
 
     def terms(self, share: np.ndarray | None = None) -> dict[str, float]:
-        """The fine-tuning terms of the simulated state against frame t (r_a needs the means
-        observed before the step)."""
+        """The fine-tuning terms of the simulated state against frame t."""
         L, g, t, d = self.layout, self.target, self.t, self.sim.data
         site = L.head_camera_site
         pos, mat = d.site_xpos[site], d.site_xmat[site].reshape(3, 3)
@@ -229,6 +227,8 @@ class FinetuneEnv(gym.Env):
             raise ValueError(f"expected a finite action of shape {self.action_space.shape}, "
                              f"found shape {action.shape}")
         self._prev_obs = self._obs
+        if self._mean is not None:  # r_a on the action taken: PPO's gradient needs the action
+            self._mean = action
         out = self.loop.step(action, recover=False)
         terms = self.terms(act.wrench_share(self.variant, self.layout, action))
         self._mean = self._prior = None

@@ -123,7 +123,8 @@ def finetune_terms(head_pos, head_quat_wxyz, head_vel, local_quat, vio_pos, vio_
     """Fine-tuning's terms of one control step (dynamics/finetune.py's docstring): the
     simulated head camera's position, orientation and velocity (camera frame) against VIO's,
     the body rotations against the kinematic pose's (``local_quat``: x y z w), and the
-    policy's mean action against the pretrained one's (r_a is 1 where either is None).
+    action taken (``mean``: FinetuneEnv passes the step's action) against the pretrained
+    policy's mean (r_a is 1 where either is None).
     ``k_hp`` and ``k_hq``: r_hp's and r_hq's scales (FinetuneConfig's; the seed's 10 by
     default)."""
     r_a = 1.0 if mean is None or prior is None else float(

@@ -75,9 +75,15 @@ def test_weights_subsets_and_the_reward_formula(target, layout, pretrained):
     expect = (0.3 * terms["r_hp"] + 0.2 * terms["r_hq"] + 0.1 * terms["r_hv"]
               + 0.2 * lam * terms["r_p_kin"] + 0.2 * (1 - lam) * terms["r_a"])
     assert r == pytest.approx(expect)
+    # r_a is scored on the action taken, not on the mean it was drawn about (PPO's gradient
+    # reaches a reward only through the action)
     prior = env.prior_mean(obs)
     env.observe_policy_mean(prior + 0.5)
-    _, _, _, _, info = env.step(prior)
+    obs, _, _, _, info = env.step(prior)
+    assert info["reward_terms"]["r_a"] == pytest.approx(1.0)
+    prior = env.prior_mean(obs)
+    env.observe_policy_mean(prior)
+    _, _, _, _, info = env.step(prior + 0.5)
     assert info["reward_terms"]["r_a"] == pytest.approx(np.exp(-0.25 * layout.num_joints),
                                                         rel=1e-6)
 
