@@ -1,9 +1,10 @@
 # ego_pose evaluate ... --finetune-config config/finetune_long.yaml
 # Fine-tuning with five times the policy step of config/finetune.yaml (Adam 1e-4, training's
 # rate), twice the samples per iteration and no plateau rule: every run uses its 5 minutes
-# (the issue's budget for a 6-second take on 2 cores). Measured (README, "Test-time
-# fine-tuning"): on three test takes it brings the best variant's head camera 25-34 % nearer
-# VIO over the whole take and raises E_root on each, so it is not the default.
+# (the issue's budget for a 6-second take on 2 cores). Measured (README, "The benchmark
+# tables"): on three test takes it brings the best variant's head camera 24-42 % nearer
+# VIO over the whole take and raises E_root on each (0.234 -> 0.283; 0.260 once r_a was scored
+# on the action taken), so it is not the default.
 # Field meanings: ego_pose_ros/dynamics/finetune.py, FinetuneConfig (ppo: dynamics/ppo.py).
 # Floats need a decimal point.
 terms: [r_hp, r_hq, r_hv, r_p_kin, r_a]
