@@ -10,6 +10,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import CameraInfo  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -19,6 +20,12 @@ from ego_pose_ros.ros import qos  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "samples" / "take_0001"
 FRAMES = 180
+# the player's reliable profile with room for the whole replay on this side: at 4x a listener
+# that falls more than RELIABLE's 10 messages behind on a loaded machine drops the oldest of
+# its own history (a CI run lost 11 of 180), which says nothing of the player
+RELIABLE_ALL = QoSProfile(history=qos.RELIABLE.history, depth=FRAMES,
+                          reliability=qos.RELIABLE.reliability,
+                          durability=qos.RELIABLE.durability)
 
 
 def start(domain: int, *ros_args: str):
@@ -36,7 +43,7 @@ def test_plays_every_topic_with_its_qos_and_exits_0():
         listener.subscribe(String, "/take/info", lambda m: got["info"].append(m.data),
                            qos.LATCHED)
         listener.subscribe(PoseStamped, "/gt/root", lambda m: got["root"].append(m),
-                           qos.RELIABLE)
+                           RELIABLE_ALL)
         listener.subscribe(CameraInfo, "/camera/camera_info",
                            lambda m: got["camera"].append(m), qos.SENSOR)
         listener.subscribe(Clock, "/clock", lambda m: got["clock"].append(m), 10)
