@@ -191,8 +191,9 @@ class FinetuneEnv(gym.Env):
         self._obs = self.loop.observation()
         return self._obs, {"frame": start}
 
-    def terms(self, share: np.ndarray | None = None) -> dict[str, float]:
-        """The fine-tuning terms of the simulated state against frame t."""
+    def terms(self, share: np.ndarray | None = None,
+              action: np.ndarray | None = None) -> dict[str, float]:
+        """The fine-tuning terms of the simulated state against frame t (r_a: of ``action``)."""
         L, g, t, d = self.layout, self.target, self.t, self.sim.data
         site = L.head_camera_site
         pos, mat = d.site_xpos[site], d.site_xmat[site].reshape(3, 3)
@@ -204,7 +205,7 @@ class FinetuneEnv(gym.Env):
         if self._mean is not None:
             prior = self._prior if self._prior is not None else self.prior_mean(self._prev_obs)
         out = rw.finetune_terms(pos, quat, vel, local, g.vio_position[t], g.vio_quat[t],
-                                g.vio_linear_velocity[t], g.kin_local_quat[t], self._mean, prior,
+                                g.vio_linear_velocity[t], g.kin_local_quat[t], action, prior,
                                 self.config.head_position_scale,
                                 self.config.head_orientation_scale)
         if share is not None:
@@ -227,10 +228,9 @@ class FinetuneEnv(gym.Env):
             raise ValueError(f"expected a finite action of shape {self.action_space.shape}, "
                              f"found shape {action.shape}")
         self._prev_obs = self._obs
-        if self._mean is not None:  # r_a on the action taken: PPO's gradient needs the action
-            self._mean = action
         out = self.loop.step(action, recover=False)
-        terms = self.terms(act.wrench_share(self.variant, self.layout, action))
+        # r_a on the action taken: PPO's gradient reaches a reward only through the action
+        terms = self.terms(act.wrench_share(self.variant, self.layout, action), action)
         self._mean = self._prior = None
         head = self.sim.data.site_xpos[self.layout.head_camera_site]
         self._head_prev = head.copy()

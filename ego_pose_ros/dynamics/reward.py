@@ -39,7 +39,7 @@ K_ROOT_POSITION = 45.0  # r_rp (m^-2)
 K_HEAD_POSITION = 10.0  # fine-tuning's r_hp (m^-2)
 K_HEAD_ORIENTATION = 10.0  # fine-tuning's r_hq (rad^-2)
 K_HEAD_VELOCITY = 0.1  # fine-tuning's r_hv ((m/s)^-2)
-K_ACTION = 1.0  # fine-tuning's r_a: the policy's mean near the pretrained one's
+K_ACTION = 1.0  # fine-tuning's r_a: the action taken near the pretrained policy's mean
 
 # lambda_t = exp(-k_lambda gap), gap = |h_lv_hat - h_lv|^2: the regressor's own head camera
 # linear velocity (camera frame, its integrated pose) against VIO's, (m/s)^2
@@ -117,18 +117,17 @@ def total(terms: dict, weights: RewardWeights):
 
 
 def finetune_terms(head_pos, head_quat_wxyz, head_vel, local_quat, vio_pos, vio_quat_wxyz,
-                   vio_vel, kin_local_quat, mean=None, prior=None,
+                   vio_vel, kin_local_quat, action=None, prior=None,
                    k_hp: float = K_HEAD_POSITION,
                    k_hq: float = K_HEAD_ORIENTATION) -> dict[str, float]:
     """Fine-tuning's terms of one control step (dynamics/finetune.py's docstring): the
     simulated head camera's position, orientation and velocity (camera frame) against VIO's,
     the body rotations against the kinematic pose's (``local_quat``: x y z w), and the
-    action taken (``mean``: FinetuneEnv passes the step's action) against the pretrained
-    policy's mean (r_a is 1 where either is None).
+    action taken against the pretrained policy's mean (r_a is 1 where either is None).
     ``k_hp`` and ``k_hq``: r_hp's and r_hq's scales (FinetuneConfig's; the seed's 10 by
     default)."""
-    r_a = 1.0 if mean is None or prior is None else float(
-        np.exp(-K_ACTION * np.sum((np.asarray(mean) - np.asarray(prior)) ** 2)))
+    r_a = 1.0 if action is None or prior is None else float(
+        np.exp(-K_ACTION * np.sum((np.asarray(action) - np.asarray(prior)) ** 2)))
     return {
         "r_hp": float(np.exp(-k_hp * _squared_norm(vio_pos, head_pos, 1))),
         "r_hq": float(np.exp(-k_hq * float(rotation_angle(
