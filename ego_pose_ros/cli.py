@@ -12,6 +12,7 @@ import os
 import sys
 
 from ego_pose_ros import verbs as v
+from ego_pose_ros import verbs_physics as vp
 from ego_pose_ros.cluster import LOCAL
 from ego_pose_ros.dynamics.action import VARIANTS
 
@@ -160,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="choose the lowest E_mpjpe among settings with at most this many "
                         "resets and falls per take (default 12: two a second)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=v._sweep_failsafe)
+    p.set_defaults(func=vp._sweep_failsafe)
 
     p = verbs.add_parser(
         "probe-policy", help="a policy's reward terms from fixed start states, step by step",
@@ -367,18 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=v._bench_scaling)
 
-    p = verbs.add_parser(
-        "build-humanoid", help="regenerate the humanoid MJCF from the CMU skeleton",
-        description="Write the humanoid MJCF from the CMU rest skeleton and humanoid/spec.py.")
-    p.add_argument("--out", help="where to write (default: the packaged model)")
-    p.add_argument("--check", action="store_true",
-                   help="only check that the file is up to date (exit 1 if not)")
-    p.add_argument("--json", action="store_true",
-                   help="with --check: also measure the physics and print one JSON object: "
-                        "stands_s (how long a neutral pose stands under PD at its own pose, "
-                        "capped at 10) and gt_walk_falls (falls of PD tracking of the shipped "
-                        "walks' own poses)")
-    p.set_defaults(func=v._build_humanoid)
+    vp.add_parsers(verbs)
     return parser
 
 

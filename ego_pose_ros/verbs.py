@@ -78,33 +78,6 @@ def _inspect_motion(args: argparse.Namespace) -> int:
 
 
 @verb
-def _build_humanoid(args: argparse.Namespace) -> int:
-    from ego_pose_ros.atomic import write_text_atomic
-    from ego_pose_ros.dynamics.standing import physics_check
-    from ego_pose_ros.humanoid.mjcf import build_mjcf
-    from ego_pose_ros.humanoid.model import humanoid_xml_path, load_model, reference_skeleton
-
-    xml = build_mjcf(reference_skeleton())
-    out = Path(args.out) if args.out else humanoid_xml_path()
-    if args.check:
-        current = out.read_text() if out.exists() else ""
-        if current != xml:
-            print(f"{out} is out of date: run `ego_pose build-humanoid`", file=sys.stderr)
-            return 1
-        if not args.json:
-            print(f"{out} is up to date")
-            return 0
-        report = {"file": str(out), "up_to_date": True, **physics_check(load_model(out))}
-        print(json.dumps(report, indent=2))
-        return 0
-    write_text_atomic(out, xml)
-    model = load_model(out)
-    print(f"wrote {out}: {model.nbody - 1} bodies, nq {model.nq}, nv {model.nv}, "
-          f"{model.nu} actuators, mass {model.body_mass.sum():.1f} kg")
-    return 0
-
-
-@verb
 def _generate(args: argparse.Namespace) -> int:
     from ego_pose_ros.dataset.generate import GenerateConfig, generate
 
@@ -192,17 +165,6 @@ def _evaluate_policy(args: argparse.Namespace) -> int:
                              progress=not args.json, takes=args.takes,
                              targets=args.targets, split_key=args.split_key)
     print(json.dumps(summary_json(result), indent=1) if args.json else format_table(result))
-    return 0
-
-
-@verb
-def _sweep_failsafe(args: argparse.Namespace) -> int:
-    from ego_pose_ros.evaluation.evaluate_policy import format_sweep, sweep_failsafe
-
-    result = sweep_failsafe(args.data, args.policy, args.split, args.takes or None,
-                            args.kinematic, progress=not args.json,
-                            max_resets=args.max_resets)
-    print(json.dumps(result, indent=1) if args.json else format_sweep(result))
     return 0
 
 

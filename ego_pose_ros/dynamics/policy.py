@@ -28,6 +28,7 @@ from torch import nn
 
 from ego_pose_ros.checkpoint import CheckpointError, load_checked
 from ego_pose_ros.dynamics import action as act
+from ego_pose_ros.dynamics.balance import BalanceGains
 from ego_pose_ros.dynamics.config import EnvConfig
 from ego_pose_ros.dynamics.observation import ObservationLayout, observation, vio_camera
 from ego_pose_ros.dynamics.sim import SceneSim
@@ -167,7 +168,14 @@ class PolicyRunner:
     MAX_SCENES = 8  # scenes kept per runner (each about 0.6 MB)
 
     def __init__(self, payload: dict | None, layout: JointLayout | None = None,
-                 env_config: EnvConfig | None = None):
+                 env_config: EnvConfig | None = None, balance: BalanceGains | None = None):
+        """``balance``: without a checkpoint only, PD tracking with the balance feedback of
+        dynamics/balance.py toward the target state and the target velocities as feed-forward
+        (the benchmark's ground_truth row); a policy runs on the plain PD it was trained on."""
+        if balance is not None and payload is not None:
+            raise ValueError("balance feedback is for PD tracking without a policy; a policy "
+                             "runs on the plain PD tracking it was trained on")
+        self.balance = balance
         self.layout = layout or JointLayout.from_model(load_model())
         self.payload = payload
         if env_config is None:
@@ -343,8 +351,14 @@ class PolicyRunner:
             self.force_N_sum += float(np.linalg.norm(wrench[:3]))
             self.torque_Nm_sum += float(np.linalg.norm(wrench[3:]))
         self.steps += 1
+        feedback = feedforward = None
+        if self.balance is not None:
+            feedback = (self.balance, *kinematic_state(self.layout, kin_qpos, self._kin_prev,
+                                                       kin_joint_vel, 1.0 / self.sim.dt))
+            feedforward = kin_joint_vel
         fell = self.sim.step(act.target_angles(variant, self.layout, a, kin_qpos,
-                                               self.env_config.action_ref), None, wrench)
+                                               self.env_config.action_ref), feedforward, wrench,
+                             feedback)
         L, d = self.layout, self.sim.data
         unsafe = not fell and bool(self.env_config.failsafe.triggered(
             L.root_quat(d.qpos[:L.nq]), L.root_quat(kin_qpos),

@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from ego_pose_ros.dynamics.balance import BalanceFeedback, BalanceGains
 from ego_pose_ros.dynamics.observation import ObjectState
 from ego_pose_ros.dynamics.tracking import PDTracker
 from ego_pose_ros.humanoid.layout import JointLayout
@@ -79,6 +80,7 @@ class SceneSim:
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
         self._pelvis = self.model.body("pelvis").id
+        self._balance: BalanceFeedback | None = None  # made on the first balanced step
         # where each fixed object is (position, yaw), as built or last placed
         self.fixed_poses = {o.name: (np.asarray(o.position, float).copy(), float(o.yaw))
                             for o in self.objects if not o.movable}
@@ -128,13 +130,22 @@ class SceneSim:
         self.tracker.reset(qpos, qvel)
 
     def step(self, target_angles: np.ndarray, target_velocities: np.ndarray | None = None,
-             root_wrench: np.ndarray | None = None) -> bool:
+             root_wrench: np.ndarray | None = None,
+             balance: tuple[BalanceGains, np.ndarray, np.ndarray] | None = None) -> bool:
         """One control step of PD tracking (``target_velocities``: optional velocity
         feed-forward; ``root_wrench``: a world force (N) and torque (N m) on the pelvis held
-        through the step, the residual force of ours_rfc); True when the humanoid has
-        fallen."""
+        through the step, the residual force of ours_rfc; ``balance``: gains and the target
+        state (qpos, qvel) of :mod:`~ego_pose_ros.dynamics.balance`'s feedback); True when the
+        humanoid has fallen."""
         self.data.xfrc_applied[self._pelvis] = 0.0 if root_wrench is None else root_wrench
-        self.tracker.step(target_angles, target_velocities)
+        if balance is None:
+            self.tracker.step(target_angles, target_velocities)
+        else:
+            gains, ref_qpos, ref_qvel = balance
+            if self._balance is None or self._balance.gains != gains:
+                self._balance = BalanceFeedback(self.model, self.layout, gains)
+            self.tracker.step_balanced(target_angles, target_velocities, self._balance,
+                                       ref_qpos, ref_qvel)
         mujoco.mj_kinematics(self.model, self.data)
         return self.tracker.fallen()
 

@@ -4,11 +4,13 @@
   its own pose, from rest, until it falls or tilts past ``FALL_TILT_DEG``; capped.
 - :func:`walk_falls`: PD tracking of motions' own true poses (with their joint velocities as
   feed-forward), reset to the truth after each fall: what a controller with no balance of its
-  own does with ground truth. No residual, no external force.
+  own does with ground truth. No residual, no external force. With ``balance``, the same PD
+  tracking plus the balance feedback of dynamics/balance.py (still the body's own joint
+  torques only).
 
 Both run the policy's simulation (:class:`SceneSim` at the environment's rate, an empty scene),
 so they measure the physics that training and inference use. ``ego_pose build-humanoid --check
---json`` prints them as ``stands_s`` and ``gt_walk_falls``.
+--json`` prints them as ``stands_s``, ``gt_walk_falls`` and ``gt_walk_falls_balanced``.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import mujoco
 import numpy as np
 
 from ego_pose_ros.dataset.poses import stand_pose
+from ego_pose_ros.dynamics.balance import BalanceGains
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import cmu_dir
@@ -81,9 +84,10 @@ class WalkFalls:
 
 def walk_falls(layout: JointLayout, motions: list[tuple[str, np.ndarray, np.ndarray]],
                physics_hz: float = 150.0, substeps: int = 5,
-               feedforward: bool = True) -> WalkFalls:
+               feedforward: bool = True, balance: BalanceGains | None = None) -> WalkFalls:
     """PD tracking of each (name, qpos (T, nq), qvel (T, nv)) at 30 fps from its first true
-    state; after a fall the humanoid is put back on the truth of that frame."""
+    state; after a fall the humanoid is put back on the truth of that frame. ``balance``:
+    with :mod:`~ego_pose_ros.dynamics.balance`'s feedback toward the true state."""
     sim = SceneSim([], layout, physics_hz, substeps)
     per, frames = {}, 0
     for name, qpos, qvel in motions:
@@ -91,7 +95,8 @@ def walk_falls(layout: JointLayout, motions: list[tuple[str, np.ndarray, np.ndar
         falls = 0
         for t in range(1, len(qpos)):
             vel = layout.joint_velocities(qvel[t]) if feedforward else None
-            if sim.step(layout.joint_angles(qpos[t]), vel):
+            ref = None if balance is None else (balance, qpos[t], qvel[t])
+            if sim.step(layout.joint_angles(qpos[t]), vel, None, ref):
                 falls += 1
                 sim.reset(qpos[t], qvel[t])
         per[name] = falls
@@ -102,8 +107,9 @@ def walk_falls(layout: JointLayout, motions: list[tuple[str, np.ndarray, np.ndar
 def physics_check(model: mujoco.MjModel) -> dict:
     """Whether the body stands and walks under plain PD (`ego_pose build-humanoid --check
     --json`): ``stands_s``
-    for two neutral poses, the T-pose and the shipped walks' mean posture (straight legs), and
-    ``gt_walk_falls``, falls of PD tracking of every shipped walk's own poses."""
+    for two neutral poses, the T-pose and the shipped walks' mean posture (straight legs),
+    ``gt_walk_falls``, falls of PD tracking of every shipped walk's own poses, and
+    ``gt_walk_falls_balanced``, the same with the balance feedback (dynamics/balance.py)."""
     layout = JointLayout.from_model(model)
     motions = []
     for path in sorted(cmu_dir().glob("*.bvh")):
@@ -114,7 +120,10 @@ def physics_check(model: mujoco.MjModel) -> dict:
              "walk_mean": stand_pose(layout, walk_mean)}
     stands = {k: stand_seconds(layout, a) for k, a in poses.items()}
     falls = walk_falls(layout, motions)
+    balanced = walk_falls(layout, motions, balance=BalanceGains())
     return {"stands_s": min(stands.values()), "stands_s_per_pose": stands,
             "gt_walk_falls": falls.falls, "gt_walk_seconds": round(falls.seconds, 2),
             "gt_walk_falls_per_6s": round(falls.per_6s, 3),
-            "gt_walk_falls_per_clip": falls.per_motion}
+            "gt_walk_falls_per_clip": falls.per_motion,
+            "gt_walk_falls_balanced": balanced.falls,
+            "gt_walk_falls_balanced_per_6s": round(balanced.per_6s, 3)}

@@ -99,6 +99,30 @@ class PDTracker:
             mujoco.mj_step(self.model, d)
         return self.fallen()
 
+    def step_balanced(self, target_angles: np.ndarray, target_velocities: np.ndarray | None,
+                      feedback, ref_qpos: np.ndarray, ref_qvel: np.ndarray) -> bool:
+        """:meth:`step` with a :class:`~ego_pose_ros.dynamics.balance.BalanceFeedback` toward
+        the target state (``ref_qpos``, ``ref_qvel``): the swing foot placed once per control
+        step, the stance legs' torques recomputed every physics step and added to the PD
+        torque before the limit (a servo gets the target that makes its force that sum)."""
+        L, d = self.layout, self.data
+        if target_velocities is not None:
+            target_angles = target_angles + (L.kd / L.kp) * target_velocities
+        shares = feedback.stance_shares(d)
+        target_angles = target_angles + feedback.step_offsets(d, ref_qpos, ref_qvel, shares)
+        lim = L.torque_limit
+        for k in range(self.substeps):
+            if k:
+                shares = feedback.stance_shares(d)
+            q = d.qpos[L.joint_qpos]
+            u = L.kp * (target_angles - q) + feedback.leg_torques(d, ref_qpos, ref_qvel, shares)
+            if self.servo:
+                d.ctrl[self.act] = q + np.clip(u, -lim, lim) / L.kp
+            else:
+                d.ctrl[self.act] = np.clip(u - self.kd_explicit * d.qvel[L.joint_qvel], -lim, lim)
+            mujoco.mj_step(self.model, d)
+        return self.fallen()
+
     def fallen(self) -> bool:
         return bool(self.data.xpos[self.head, 2] < FALL_HEAD_HEIGHT_M
                     or self.data.xpos[self.pelvis, 2] < FALL_PELVIS_HEIGHT_M)

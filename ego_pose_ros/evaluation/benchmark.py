@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import json
 import shutil
 import time
@@ -41,6 +42,7 @@ from ego_pose_ros.dataset.takes import INTERACTIONS, REPORT_ORDER
 from ego_pose_ros.dynamics import finetune as ft
 from ego_pose_ros.dynamics import policy as pol
 from ego_pose_ros.dynamics import targets
+from ego_pose_ros.dynamics.balance import BalanceGains
 from ego_pose_ros.dynamics.failsafe import OFF
 from ego_pose_ros.dynamics.loop import run_take
 from ego_pose_ros.dynamics.policy import OURS_CHECKPOINT, PolicyRunner
@@ -114,16 +116,20 @@ class Harness:
                           else None)
         if self.imitation is not None and self.imitation.mean is None:
             raise ValueError(f"{imitation}: expected a trained policy checkpoint")
-        # PD tracking of the truth with no fail-safe: its physical falls say how performable
-        # the ground truth is (a fall puts it back on the truth of that frame)
-        self.tracker = PolicyRunner(None, self.layout, dataclasses.replace(
-            self.runners["ours"].env_config, failsafe=OFF))
+        # PD tracking of the truth with no fail-safe, plain and with the balance feedback:
+        # their physical falls say how performable the ground truth is (a fall puts it back
+        # on the truth of that frame)
+        tracking = dataclasses.replace(self.runners["ours"].env_config, failsafe=OFF)
+        self.tracker = PolicyRunner(None, self.layout, tracking)
+        self.balanced = PolicyRunner(None, self.layout, tracking, balance=BalanceGains())
         # the models behind each cached take: a rerun into OUT with another checkpoint
         # recomputes the take instead of keeping the old model's rows
         self.digests = {name: checkpoint_digest(p) for name, p in (
             ("ours", self.policy), ("egopose", self.egopose), ("ours_rfc", self.rfc),
             ("ground_truth_policy", imitation), ("kinematic", kinematic)) if p}
         self.digests.setdefault("kinematic", "shipped")
+        self.digests["balance"] = hashlib.sha256(json.dumps(
+            BalanceGains().to_dict(), sort_keys=True).encode()).hexdigest()[:12]
 
     @functools.cached_property
     def pretrained(self) -> dict:
@@ -157,7 +163,7 @@ class Harness:
         if cache.is_file() and poses.is_file():
             cached = json.loads(cache.read_text())
             made_by = cached.get("checkpoints", {})
-            if set(variants) <= set(cached.get("ablation", {})) and "ground_truth" in cached \
+            if set(variants) <= set(cached.get("ablation", {})) and "ground_truth_pd" in cached \
                     and set(self.runners) <= set(cached) and (
                         self.imitation is None or "ground_truth_policy" in cached) and all(
                         made_by.get(k) == v for k, v in self.digests.items()):
@@ -183,14 +189,15 @@ class Harness:
             return method_row(self.model, self.layout, qpos, ref, objects, boxes, falls,
                               resets, runner)
 
-        # the truth as the target: PD tracking alone
+        # the truth as the target: PD tracking alone, plain and with balance feedback
         truth = ref.with_true_targets(self.layout)
         true_tracks = ref.true_object_tracks()  # the objects where they are
-        boxes: dict = {}
-        qpos, falls, _ = run_take(self.tracker, truth, true_tracks, object_positions=boxes)
-        trajectories["ground_truth_pd"] = qpos
-        rows["ground_truth"] = method_row(self.model, self.layout, qpos, ref, objects, boxes,
-                                          falls)
+        for row, tracker in (("ground_truth_pd", self.tracker),
+                             ("ground_truth", self.balanced)):
+            boxes = {}
+            qpos, falls, _ = run_take(tracker, truth, true_tracks, object_positions=boxes)
+            trajectories[f"{row}_tracked"] = qpos
+            rows[row] = method_row(self.model, self.layout, qpos, ref, objects, boxes, falls)
         if self.imitation is not None:  # the truth as the target of a controller with balance
             boxes = {}
             qpos, falls, resets = run_take(self.imitation, truth, true_tracks,

@@ -22,15 +22,17 @@ EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_res
               "failsafe_resets", "force_N", "torque_Nm")
 ROOT_KEYS = ("root_cm", "tilt_deg", "yaw_deg")
 ROW_KEYS = MAIN_KEYS + EXTRA_KEYS + ROOT_KEYS
-# ground_truth: PD tracking of the true poses (what a body with no balance of its own does
-# with a performable truth; every other row reads against it); poseReg: the seed's PoseReg,
+# ground_truth_pd: plain PD tracking of the true poses (what a body with no balance of its own
+# does with a performable truth); ground_truth: the same PD tracking with the balance feedback
+# of dynamics/balance.py (no learned part, no external force; every other row reads against
+# it); poseReg: the seed's PoseReg,
 # its root integrated from frame 0; poseReg_vio: the same poses placed on VIO every frame
 # (the strongest kinematic estimate here, and the targets the policies follow)
 # ours_rfc: ours with residual root forces, where a checkpoint is given (``rfc``);
 # ground_truth_policy: an imitation policy (trained on true targets) tracking the truth among
 # the true objects, where one is given (``imitation``): what a controller with balance does
 # with the same truth
-METHODS = ("ground_truth", "ground_truth_policy", "poseReg", "poseReg_vio", "egopose", "ours",
+METHODS = ("ground_truth_pd", "ground_truth", "ground_truth_policy", "poseReg", "poseReg_vio", "egopose", "ours",
            "ours_rfc", "ours_finetuned")
 ABLATION_ROWS = (("pd_target", "absolute PD target (EgoPose), no fine-tuning"),
                  ("residual", "residual on the kinematic pose (ours), no fine-tuning"),

@@ -137,14 +137,16 @@ def _header(meta: dict) -> list[str]:
             "ours_rfc's external help; zero for the others), root_cm, tilt_deg and yaw_deg "
             "(E_root's parts: the root's position error in cm, tilt and heading errors in "
             "degrees). Rows: "
-            "ground_truth is PD tracking of the true poses (no policy, no fail-safe: its "
-            "fall_resets say how performable the truth is), ground_truth_policy an imitation "
+            "ground_truth_pd is plain PD tracking of the true poses and ground_truth the same "
+            "with a balance feedback made of the legs' own torques (dynamics/balance.py; no "
+            "policy, no external force, no fail-safe: their fall_resets say how performable "
+            "the truth is), ground_truth_policy an imitation "
             "policy (trained on true targets) tracking the truth under its fail-safe, "
             "poseReg the seed's "
             "PoseReg (root integrated from the first frame), poseReg_vio the same poses "
             "placed on the VIO camera every frame (the targets the policies follow). Each "
             "policy runs on the physics it was trained on (its checkpoint's rate, substeps "
-            "and contact time constant), ground_truth on ours'.", ""]
+            "and contact time constant), ground_truth_pd and ground_truth on ours'.", ""]
 
 
 # the policies a run's meta names (key, as the tables call it); a run may lack the last two

@@ -88,6 +88,7 @@ def test_build_humanoid_check_json_measures_standing_and_walk_falls():
     assert report["up_to_date"] and report["stands_s"] == 10.0
     assert len(report["gt_walk_falls_per_clip"]) == len(list(cmu_dir().glob("*.bvh")))
     assert report["gt_walk_falls"] == sum(report["gt_walk_falls_per_clip"].values())
+    assert 0 <= report["gt_walk_falls_balanced"] < report["gt_walk_falls"] / 2
     assert 80.0 < report["gt_walk_seconds"] < 95.0
 
 

@@ -54,9 +54,14 @@ def test_every_method_and_table_has_its_numbers(evaluated):
         vio, seed = on_disk["poseReg_vio"][action], on_disk["poseReg"][action]
         assert vio["E_joint"] == pytest.approx(seed["E_joint"])
         assert vio["E_root"] < seed["E_root"]
-    # PD tracking of the truth itself: its falls are what every other row reads against
-    assert on_disk["ground_truth"]["overall"]["E_root"] >= 0.0
-    assert on_disk["ground_truth"]["overall"]["failsafe_resets"] == 0.0  # no fail-safe there
+    # PD tracking of the truth itself, plain and with the balance feedback: their falls are
+    # what every other row reads against
+    for row in ("ground_truth_pd", "ground_truth"):
+        assert on_disk[row]["overall"]["E_root"] >= 0.0
+        assert on_disk[row]["overall"]["failsafe_resets"] == 0.0  # no fail-safe there
+        assert on_disk[row]["overall"]["force_N"] == 0.0  # and no external help
+    assert on_disk["ground_truth"]["overall"]["E_mpjpe"] != \
+        on_disk["ground_truth_pd"]["overall"]["E_mpjpe"]
     # a controller with balance on the same truth, under its own fail-safe
     assert on_disk["ground_truth_policy"]["overall"]["E_joint"] >= 0.0
     assert on_disk["ground_truth_policy"]["overall"]["force_N"] >= 0.0

@@ -93,7 +93,7 @@ LAYERS = (
     ("ros",),
     ("nodes", "graph", "launcher"),
     ("evaluation",),
-    ("verbs", "cli"),
+    ("verbs", "verbs_physics", "cli"),
 )
 LAYER_OF = {part: i for i, names in enumerate(LAYERS) for part in names}
 
@@ -106,10 +106,10 @@ TRAINING = ("ego_pose_ros.dynamics.env", "ego_pose_ros.dynamics.ppo",
             "ego_pose_ros.dynamics.targets", "ego_pose_ros.kinematic.train",
             "ego_pose_ros.dataset", "ego_pose_ros.evaluation")
 
-# The one module whose functions import the package's own modules: each verb loads only what
+# The modules whose functions import the package's own modules: each verb loads only what
 # it runs, so that `ego_pose --help` and a verb's argument errors answer in a fraction of a
 # second instead of after torch, MuJoCo and OpenCV have loaded.
-LAZY_IMPORTS = ("ego_pose_ros.verbs",)
+LAZY_IMPORTS = ("ego_pose_ros.verbs", "ego_pose_ros.verbs_physics")
 
 
 def _sources() -> dict[str, str]:
