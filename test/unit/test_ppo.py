@@ -202,12 +202,16 @@ def test_a_run_with_vio_in_the_state_starts_from_a_run_without(sample_refs, layo
 
 
 def test_a_checkpoint_from_before_the_vio_part_starts_a_run_as_it_is(layout):
-    """The shipped policies' layouts have no vio_head key: they start a run without v_t
-    unchanged (fine-tuning does)."""
-    payload = pol.load(pol.OURS_CHECKPOINT, layout.joint_names)
-    assert "vio_head" not in payload["obs_layout"]
-    same, fresh = run_state.widened(payload, pol.obs_layout_from(payload))
-    assert same is payload and fresh is None
+    """Layouts from before v_t have no vio_head key (policy_ours_cross_subject.pt); they and a
+    later layout without v_t (the retrained policy_ours.pt) start a run without v_t unchanged
+    (fine-tuning does)."""
+    old = pol.load(pol.CHECKPOINT_DIR / "policy_ours_cross_subject.pt", layout.joint_names)
+    assert "vio_head" not in old["obs_layout"]
+    ours = pol.load(pol.OURS_CHECKPOINT, layout.joint_names)
+    assert ours["obs_layout"]["vio_head"] is False
+    for payload in (old, ours):
+        same, fresh = run_state.widened(payload, pol.obs_layout_from(payload))
+        assert same is payload and fresh is None
 
 
 def test_the_shipped_configs_nest_the_environment_and_the_optimiser(tmp_path):
