@@ -3,9 +3,9 @@ scoring and fine-tuning (dynamics/loop.py).
 
 - A movable object (the box) enters the simulation where the estimator first puts it; from
   then on the simulation moves it (the humanoid pushes it) and later estimates are not used.
-- A fixed object (chair, obstacle) follows its estimate (the object tracker's mean of its
-  sightings, which grows more accurate as the camera comes nearer: on the test split's chairs
-  9-34 cm off at the first sighting, 2-9 cm at the last) until the kinematic root first
+- A fixed object (chair, obstacle) follows its estimate (the object tracker's nearest
+  sighting so far, which grows more accurate as the camera comes nearer; scene/markers.py)
+  until the kinematic root first
   comes within REACH_M of it, horizontally; from then on it stays where it is, so that
   nothing moves under a body that may touch it. Placed where first seen, the chairs stood
   where they were 1.5-1.8 m away, and the simulated pelvis missed the seat in half of the

@@ -191,8 +191,9 @@ def reference_paths(data_dir: str | Path, split: str | None, kinematic: str | Pa
 
 
 # raised when what marker_tracks computes changes, so that a cache of an earlier one is not
-# read: 2, objects on the floor (scene/markers.py, ObjectTracker)
-OBJECT_TRACKS_VERSION = 2
+# read: 2, objects on the floor; 3, upright sightings, a fixed object's nearest kept
+# (scene/markers.py, ObjectTracker)
+OBJECT_TRACKS_VERSION = 3
 
 
 def object_estimates(path: Path, layout: JointLayout, cache_dir: Path) -> dict[str, np.ndarray]:

@@ -143,9 +143,10 @@ class ObjectPoseNode(PipelineNode):
         except convert.ConversionError as exc:
             self._warn("image or head pose", exc)
             return
-        for name, (p, q) in self.estimator.object_poses(rgb, self.K, cam_pos, cam_quat).items():
+        for name, seen in self.estimator.sightings(rgb, self.K, cam_pos, cam_quat).items():
             self.counts["detections"] += 1
-            position, quat = self.tracker.update(name, p, q)
+            position, quat = self.tracker.update(name, seen.position, seen.quat_wxyz,
+                                                 seen.range_m)
             self.pubs[name].publish(convert.pose_stamped(position, quat, stamp, "world"))
             self.counts["published"] += 1
         self.diag.values.update(self.counts)

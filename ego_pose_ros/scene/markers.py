@@ -8,7 +8,15 @@ camera's optical frame; the camera pose (from VIO) takes it to the world, and th
 known place on its object gives the object's pose.
 
 At 160 x 120 a marker 2 m away spans about 10 pixels: one pixel of corner error is 10 % of
-its depth. Fixed objects therefore average their estimates over frames (ObjectTracker).
+its depth. Objects stand upright on the floor, so a sighting keeps only the marker's heading:
+the object's origin is placed from the marker through that heading alone, not through the
+marker's whole estimated orientation, whose tilt error the marker-to-origin offset would carry
+into the position. A fixed object keeps its nearest sighting (ObjectTracker): on the training
+split of bench250 (305 fixed objects in 202 takes, placed from the VIO camera) the nearest
+upright sighting is 3.5 cm from the truth on average, the mean of every sighting 7.1 cm, the
+mean of every upright one 6.1 cm, a 1/range^4 weighted mean of them 5.0 cm and the mean of
+those within 5 % of the nearest range 3.5 cm: the error is mostly a bias that grows with the
+range, which averaging cannot remove.
 """
 
 from __future__ import annotations
@@ -62,6 +70,24 @@ def _detector() -> cv2.aruco.ArucoDetector:
     return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY), params)
 
 
+@dataclass(frozen=True)
+class Sighting:
+    """One object seen in one image: its pose in the world, upright, and how far its marker was
+    from the camera."""
+
+    position: np.ndarray  # (3,) object origin, world
+    quat_wxyz: np.ndarray  # (4,) a rotation about the world z axis
+    range_m: float  # camera to marker centre
+
+
+def upright(R_wo: np.ndarray) -> np.ndarray:
+    """The rotation about the world z axis that keeps the heading of ``R_wo``'s x axis."""
+    fwd = R_wo[:, 0]
+    yaw = float(np.arctan2(fwd[1], fwd[0]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 class MarkerPoseEstimator:
     def __init__(self, models: list[MarkerModel]):
         self.models = {m.marker_id: m for m in models}
@@ -90,10 +116,11 @@ class MarkerPoseEstimator:
                 out[int(i)] = c
         return out
 
-    def object_poses(self, rgb: np.ndarray, K: np.ndarray, cam_position: np.ndarray,
-                     cam_quat_wxyz: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Object name -> (position, quaternion w x y z) in the world, for every object whose
-        marker the image shows. The camera pose is the optical frame in the world."""
+    def sightings(self, rgb: np.ndarray, K: np.ndarray, cam_position: np.ndarray,
+                  cam_quat_wxyz: np.ndarray) -> dict[str, Sighting]:
+        """Object name -> its upright pose in the world and its marker's range, for every
+        object whose marker the image shows. The camera pose is the optical frame in the
+        world."""
         R_wc = Rotation.from_quat(np.asarray(cam_quat_wxyz)[[1, 2, 3, 0]]).as_matrix()
         out = {}
         for marker_id, corners in self.detect(rgb).items():
@@ -105,18 +132,25 @@ class MarkerPoseEstimator:
             if not ok:
                 continue
             R_cm = Rotation.from_rotvec(rvec.ravel()).as_matrix()
-            R_wm = R_wc @ R_cm
             p_wm = np.asarray(cam_position, float) + R_wc @ tvec.ravel()
-            R_wo = R_wm @ m.R_obj_marker.T
+            R_wo = upright(R_wc @ R_cm @ m.R_obj_marker.T)
             p_wo = p_wm - R_wo @ m.p_obj_marker
             x, y, z, w = Rotation.from_matrix(R_wo).as_quat()
-            out[m.object_name] = (p_wo, np.array([w, x, y, z]))
+            out[m.object_name] = Sighting(p_wo, np.array([w, x, y, z]),
+                                          float(np.linalg.norm(tvec)))
         return out
+
+    def object_poses(self, rgb: np.ndarray, K: np.ndarray, cam_position: np.ndarray,
+                     cam_quat_wxyz: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Object name -> (position, quaternion w x y z) of :meth:`sightings`."""
+        return {name: (s.position, s.quat_wxyz)
+                for name, s in self.sightings(rgb, K, cam_position, cam_quat_wxyz).items()}
 
 
 class ObjectTracker:
-    """Keeps each object's latest estimate; fixed objects average theirs. Objects stand on the
-    floor (z = FLOOR_Z, the simulation's ground plane), upright: only their x, y and yaw are
+    """Each object's estimate from its sightings: a movable one's latest, a fixed one's nearest
+    (the sighting whose marker was closest to the camera; module docstring). Objects stand on
+    the floor (z = FLOOR_Z, the simulation's ground plane), upright: only their x, y and yaw are
     estimated. The marker's height is the least certain of its coordinates (a camera pitch
     error of 1 deg moves a marker 2 m away by 3.5 cm): placed at the marker's height, a chair
     sat 4-9 cm in the floor and the simulated pelvis stayed under the seated height in half
@@ -124,26 +158,29 @@ class ObjectTracker:
 
     def __init__(self, models: list[MarkerModel]):
         self.movable = {m.object_name: m.movable for m in models}
-        self._sum: dict[str, list] = {}
+        self._kept: dict[str, tuple[np.ndarray, float, float]] = {}  # xy, yaw, range
 
-    def update(self, name: str, position: np.ndarray, quat_wxyz: np.ndarray):
+    @property
+    def names(self) -> list[str]:
+        """The objects seen so far."""
+        return list(self._kept)
+
+    def update(self, name: str, position: np.ndarray, quat_wxyz: np.ndarray,
+               range_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Add a sighting (``range_m``: camera to marker) and return the object's estimate."""
+        if not np.isfinite(range_m) or range_m <= 0:
+            raise ValueError(f"{name}: expected a sighting's marker range in metres (> 0), "
+                             f"found {range_m!r}")
         fwd = Rotation.from_quat(np.asarray(quat_wxyz)[[1, 2, 3, 0]]).apply([1.0, 0.0, 0.0])
-        yaw_vec = np.array([fwd[0], fwd[1]])
-        xy = np.asarray(position, float)[:2]
-        if self.movable.get(name, False) or name not in self._sum:
-            self._sum[name] = [xy.copy(), yaw_vec.copy(), 1]
-        else:
-            s = self._sum[name]
-            s[0] += xy
-            s[1] += yaw_vec
-            s[2] += 1
+        yaw = float(np.arctan2(fwd[1], fwd[0]))
+        kept = self._kept.get(name)
+        if kept is None or self.movable.get(name, False) or range_m < kept[2]:
+            self._kept[name] = (np.asarray(position, float)[:2].copy(), yaw, float(range_m))
         return self.pose(name)
 
     def pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        xy, v, n = self._sum[name]
-        yaw = float(np.arctan2(v[1], v[0]))
-        p = np.r_[xy / n, FLOOR_Z]
-        return p, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        xy, yaw, _ = self._kept[name]
+        return np.r_[xy, FLOOR_Z], np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
 def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,
@@ -156,9 +193,8 @@ def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np
     out = {d["name"]: np.full((T, 4), np.nan) for d in described}
     current: dict[str, np.ndarray] = {}
     for t, image in enumerate(images):
-        for name, (p, q) in estimator.object_poses(image, K, cam_position[t],
-                                                   cam_quat[t]).items():
-            pos, quat = tracker.update(name, p, q)
+        for name, seen in estimator.sightings(image, K, cam_position[t], cam_quat[t]).items():
+            pos, quat = tracker.update(name, seen.position, seen.quat_wxyz, seen.range_m)
             current[name] = np.r_[pos, object_yaw(quat)]
         for name, v in current.items():
             out[name][t] = v
