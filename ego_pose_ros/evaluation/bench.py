@@ -182,10 +182,10 @@ def stages(policy: str | None = None) -> dict:
     t_det, first = [], {}
     for t, im in enumerate(take.images):
         t0 = time.perf_counter()
-        found = markers.object_poses(im, K, take.vio_position[t], take.vio_quat_wxyz[t])
+        found = markers.sightings(im, K, take.vio_position[t], take.vio_quat_wxyz[t])
         t_det.append(time.perf_counter() - t0)
-        for name, (p, q) in found.items():
-            first.setdefault(name, np.r_[p, object_yaw(q)])
+        for name, seen in found.items():
+            first.setdefault(name, np.r_[seen.position, object_yaw(seen.quat_wxyz)])
     objs = [SceneObject.from_description(d) for d in described]
     track = {n: np.tile(v, (T, 1)) for n, v in first.items()}
     runner = PolicyRunner.from_checkpoint(policy, layout)

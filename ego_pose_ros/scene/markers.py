@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ego_pose_ros.geometry import object_yaw
+from ego_pose_ros.geometry import object_yaw, yaw_quat
 from ego_pose_ros.scene.assemble import marker_frame
 from ego_pose_ros.scene.objects import ARUCO_DICTIONARY
 
@@ -140,12 +140,6 @@ class MarkerPoseEstimator:
                                           float(np.linalg.norm(tvec)))
         return out
 
-    def object_poses(self, rgb: np.ndarray, K: np.ndarray, cam_position: np.ndarray,
-                     cam_quat_wxyz: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Object name -> (position, quaternion w x y z) of :meth:`sightings`."""
-        return {name: (s.position, s.quat_wxyz)
-                for name, s in self.sightings(rgb, K, cam_position, cam_quat_wxyz).items()}
-
 
 class ObjectTracker:
     """Each object's estimate from its sightings: a movable one's latest, a fixed one's nearest
@@ -180,7 +174,7 @@ class ObjectTracker:
 
     def pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         xy, yaw, _ = self._kept[name]
-        return np.r_[xy, FLOOR_Z], np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        return np.r_[xy, FLOOR_Z], yaw_quat(yaw)
 
 
 def marker_tracks(described: list[dict], images, K: np.ndarray, cam_position: np.ndarray,

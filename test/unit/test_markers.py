@@ -20,7 +20,7 @@ def test_marker_poses_match_the_objects(take, per_frame_m):
     r = read_recording(SAMPLES / take)
     models = [MarkerModel.from_description(o) for o in r.info["objects"]]
     estimator, tracker = MarkerPoseEstimator(models), ObjectTracker(models)
-    errors, kept = [], []
+    errors = []
     for t in range(len(r.image_stamps_ns)):
         found = estimator.sightings(r.images[t], r.camera["K"], r.gt_head_position[t],
                                     r.gt_head_quat_wxyz[t])
@@ -28,8 +28,7 @@ def test_marker_poses_match_the_objects(take, per_frame_m):
             errors.append(np.linalg.norm(seen.position - r.objects[name]["position"][t]))
             assert seen.quat_wxyz[1] == seen.quat_wxyz[2] == 0.0  # upright
             assert 0.2 < seen.range_m < 10.0
-            p, _ = tracker.update(name, seen.position, seen.quat_wxyz, seen.range_m)
-            kept.append(np.linalg.norm(p[:2] - r.objects[name]["position"][t][:2]))
+            tracker.update(name, seen.position, seen.quat_wxyz, seen.range_m)
     assert len(errors) > 20
     assert np.median(errors) < per_frame_m
     for name in tracker.names:  # the nearest sighting of a fixed object settles it
