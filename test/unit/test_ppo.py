@@ -74,9 +74,14 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
                           ("train_policy_rfc_vio_imitation_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_rfc_vio_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_rfc_vio_stiff_cross_subject.yaml", "ours_rfc"),
-                          ("train_policy_rfc_vio_box_cross_subject.yaml", "ours_rfc")):
+                          ("train_policy_rfc_vio_box_cross_subject.yaml", "ours_rfc"),
+                          ("train_policy_ours_today_cross_subject.yaml", "ours")):
         cfg = PPOConfig.from_yaml(config / name)
         assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
+    # the cross-subject seed-faithful ours is the single-subject retraining on other takes
+    today = PPOConfig.from_yaml(config / "train_policy_ours_today.yaml")
+    today_cross = PPOConfig.from_yaml(config / "train_policy_ours_today_cross_subject.yaml")
+    assert dataclasses.replace(today_cross, split_key=today.split_key) == today
     # stage 2 of the cross-subject ours_rfc is the single-subject run's recipe on other takes
     single = PPOConfig.from_yaml(config / "train_policy_rfc_vio.yaml")
     cross = PPOConfig.from_yaml(config / "train_policy_rfc_vio_cross_subject.yaml")
