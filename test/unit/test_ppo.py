@@ -207,12 +207,12 @@ def test_a_run_with_vio_in_the_state_starts_from_a_run_without(sample_refs, layo
 
 
 def test_a_checkpoint_from_before_the_vio_part_starts_a_run_as_it_is(layout):
-    """Layouts from before v_t have no vio_head key (policy_ours_cross_subject.pt); they and a
-    later layout without v_t (the retrained policy_ours.pt) start a run without v_t unchanged
-    (fine-tuning does)."""
-    old = pol.load(pol.CHECKPOINT_DIR / "policy_ours_cross_subject.pt", layout.joint_names)
-    assert "vio_head" not in old["obs_layout"]
+    """Layouts from before v_t have no vio_head key (the ours of 2026-12-15, in git history);
+    they and a later layout without v_t (the retrained policy_ours.pt) start a run without v_t
+    unchanged (fine-tuning does)."""
     ours = pol.load(pol.OURS_CHECKPOINT, layout.joint_names)
+    old = dict(ours, obs_layout={k: v for k, v in ours["obs_layout"].items() if k != "vio_head"})
+    assert pol.obs_layout_from(old) == pol.obs_layout_from(ours)
     assert ours["obs_layout"]["vio_head"] is False
     for payload in (old, ours):
         same, fresh = run_state.widened(payload, pol.obs_layout_from(payload))
