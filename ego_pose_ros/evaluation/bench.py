@@ -184,8 +184,8 @@ def stages(policy: str | None = None) -> dict:
         t0 = time.perf_counter()
         found = markers.sightings(im, K, take.vio_position[t], take.vio_quat_wxyz[t])
         t_det.append(time.perf_counter() - t0)
-        for name, seen in found.items():
-            first.setdefault(name, np.r_[seen.position, object_yaw(seen.quat_wxyz)])
+        for name in found.keys() - first.keys():  # each object's first sighting
+            first[name] = np.r_[found[name].position, object_yaw(found[name].quat_wxyz)]
     objs = [SceneObject.from_description(d) for d in described]
     track = {n: np.tile(v, (T, 1)) for n, v in first.items()}
     runner = PolicyRunner.from_checkpoint(policy, layout)
