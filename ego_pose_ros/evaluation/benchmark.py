@@ -56,7 +56,7 @@ from ego_pose_ros.evaluation.rows import ABLATION_ROWS, METHODS, aggregate_rows,
 from ego_pose_ros.evaluation.strips import write_comparison
 from ego_pose_ros.evaluation.tables import format_results
 from ego_pose_ros.humanoid.layout import JointLayout
-from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.humanoid.model import humanoid_xml_path, load_model
 from ego_pose_ros.scene.objects import SceneObject
 
 EGOPOSE_CHECKPOINT = OURS_CHECKPOINT.with_name("policy_egopose.pt")
@@ -122,14 +122,15 @@ class Harness:
         tracking = dataclasses.replace(self.runners["ours"].env_config, failsafe=OFF)
         self.tracker = PolicyRunner(None, self.layout, tracking)
         self.balanced = PolicyRunner(None, self.layout, tracking, balance=BalanceGains())
-        # the models behind each cached take: a rerun into OUT with another checkpoint
-        # recomputes the take instead of keeping the old model's rows
+        # the models and the body behind each cached take: a rerun into OUT with another
+        # checkpoint or humanoid recomputes the take instead of keeping the old rows
         self.digests = {name: checkpoint_digest(p) for name, p in (
             ("ours", self.policy), ("egopose", self.egopose), ("ours_rfc", self.rfc),
             ("ground_truth_policy", imitation), ("kinematic", kinematic)) if p}
         self.digests.setdefault("kinematic", "shipped")
-        self.digests["balance"] = hashlib.sha256(json.dumps(
-            BalanceGains().to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+        for name, text in (("balance", json.dumps(BalanceGains().to_dict(), sort_keys=True)),
+                           ("humanoid", humanoid_xml_path().read_text())):
+            self.digests[name] = hashlib.sha256(text.encode()).hexdigest()[:12]
 
     @functools.cached_property
     def pretrained(self) -> dict:
@@ -175,10 +176,8 @@ class Harness:
         objects = [SceneObject.from_description(d) for d in ref.objects]
         estimates = object_estimates(path, self.layout, self.data_dir / "cache" / "objects")
         seed = TakeReference.load(seed_ref_path) if seed_ref_path else ref
-        rows = {"poseReg": method_row(self.model, self.layout, seed.kin_qpos, ref, objects,
-                                      None),
-                "poseReg_vio": method_row(self.model, self.layout, ref.kin_qpos, ref, objects,
-                                          None)}
+        rows = {name: method_row(self.model, self.layout, q, ref, objects, None)
+                for name, q in (("poseReg", seed.kin_qpos), ("poseReg_vio", ref.kin_qpos))}
         trajectories = {"ground_truth": ref.gt_qpos, "poseReg": seed.kin_qpos,
                         "poseReg_vio": ref.kin_qpos}
 

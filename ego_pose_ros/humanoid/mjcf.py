@@ -56,6 +56,11 @@ def _body_geoms(el: ET.Element, body: spec.BodySpec, skeleton: BvhSkeleton,
     if body.name == "pelvis":
         ET.SubElement(el, "geom", name="pelvis_geom", type="capsule", size="0.09",
                       fromto="0 -0.07 0.05 0 0.07 0.05", mass=_fmt(mass))
+        z = spec.GLUTES_BOTTOM + spec.GLUTES_RADIUS
+        ET.SubElement(el, "geom", name="glutes_geom", type="capsule",
+                      size=_fmt(spec.GLUTES_RADIUS),
+                      fromto=_fmt([spec.GLUTES_X, -spec.GLUTES_HALF_WIDTH, z,
+                                   spec.GLUTES_X, spec.GLUTES_HALF_WIDTH, z]), mass="0")
     elif body.name == "abdomen":
         ET.SubElement(el, "geom", name="abdomen_geom", type="capsule", size="0.085",
                       fromto="0 -0.07 0.06 0 0.07 0.06", mass=_fmt(mass))

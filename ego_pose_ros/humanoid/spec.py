@@ -164,6 +164,20 @@ CAPSULE_RADIUS = {
     "neck": 0.05,
 }
 
+# What a seated body rests on behind its thighs: a massless capsule across the pelvis (the
+# buttocks), pelvis frame, metres. In the seated pose of dataset/poses.py (pelvis upright,
+# hips flexed 83 deg) the thighs slope down towards the knees, so their lowest surface lies
+# under the knee ends, GLUTES_BOTTOM below the pelvis origin, and the hip ends 2.6 cm higher.
+# Without this shape the body rested on those front ends alone and rocked back by 5.8 deg
+# until the hip ends met the seat, its root 3.2 cm below the captured pelvis on every sit
+# take of the test split (PD at the seated pose, the true chair, 2 s); with it, 0.4 cm.
+# The bottom is the thighs' (a test holds them within 5 mm), so that both touch the seat
+# together; massless, so that it changes nothing but the contacts.
+GLUTES_RADIUS = 0.07
+GLUTES_X = -0.03  # just behind the hip joints
+GLUTES_HALF_WIDTH = 0.085  # the hip joints lie 8.8 cm either side
+GLUTES_BOTTOM = -0.078
+
 # The head-mounted camera: on the forehead, looking forward and HEAD_CAMERA_PITCH_DEG down.
 HEAD_CAMERA_POS = (0.12, 0.0, 0.11)  # metres, head frame (forward, left, up)
 HEAD_CAMERA_PITCH_DEG = 15.0

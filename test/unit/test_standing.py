@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from ego_pose_ros.dataset.poses import stand_pose
 from ego_pose_ros.dynamics.standing import stand_seconds, walk_falls
@@ -64,3 +65,59 @@ def test_a_contact_stiffer_than_two_physics_steps_is_refused(layout):
     assert np.all(stiff.model.geom_solref[:, 0] == 0.0096)
     with pytest.raises(ValueError, match="with the same contacts"):
         SceneSim([], layout, 210.0, 7, model_from=stiff, contact_timeconst=0.01)
+
+
+def _seated_on_a_chair(model, layout):
+    """A seated pose (dataset/poses.py) on a 0.47 m chair and the chair, as a sit take
+    builds them: the pelvis 0.19 m in front of the backrest, facing away from it."""
+    import mujoco
+
+    from ego_pose_ros.dataset.poses import sit_pose
+    from ego_pose_ros.scene.objects import make_chair
+
+    chair = make_chair(np.random.default_rng(0))
+    chair.position, chair.yaw = np.zeros(3), 0.0
+    sit_xy = np.array([-chair.meta["seat_depth"] / 2 + 0.19, 0.0])
+    stand = stand_pose(layout, np.zeros((1, layout.num_joints)))
+    q = sit_pose(model, mujoco.MjData(model), layout, stand, chair.meta["seat_height"],
+                 sit_xy, 0.0)
+    return q, chair
+
+
+def test_the_glutes_meet_the_seat_with_the_thighs(model, layout):
+    import mujoco
+
+    from ego_pose_ros.dataset.poses import lowest_geom_z
+
+    q, chair = _seated_on_a_chair(model, layout)
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    thighs = lowest_geom_z(model, data, [model.geom(f"{s}_thigh_geom").id for s in "lr"])
+    glutes = lowest_geom_z(model, data, [model.geom("glutes_geom").id])
+    assert thighs == pytest.approx(chair.meta["seat_height"] + 0.003, abs=1e-6)
+    assert glutes == pytest.approx(thighs, abs=0.005)
+    # massless: the pelvis weighs what its own capsule does, so the glutes add contacts only
+    from ego_pose_ros.humanoid import spec
+
+    pelvis = spec.body("pelvis").mass_fraction * spec.TOTAL_MASS_KG
+    assert model.body_mass[model.body("pelvis").id] == pytest.approx(pelvis, abs=1e-3)
+
+
+def test_a_seated_pose_stays_seated_under_pd(model, layout):
+    from scipy.spatial.transform import Rotation
+
+    from ego_pose_ros.dynamics.sim import SceneSim
+
+    q, chair = _seated_on_a_chair(model, layout)
+    sim = SceneSim([chair], layout, 210.0, 7, contact_timeconst=0.0096)
+    sim.reset(q)
+    for _ in range(60):  # 2 s under PD at the seated pose
+        sim.step(layout.joint_angles(q))
+    end = sim.qpos()
+    # resting on the thighs' front ends alone, the body rocked back 5.8 deg and its root
+    # sank 3.2 cm; on the glutes and thighs it settles into the contact by a few mm
+    assert abs(end[2] - q[2]) < 0.01
+    tilt = Rotation.from_quat(np.r_[q[4:7], q[3]]).inv() * Rotation.from_quat(
+        np.r_[end[4:7], end[3]])
+    assert np.degrees(tilt.magnitude()) < 2.0

@@ -25,6 +25,7 @@
       <freejoint name="root" />
       <camera name="third_person" mode="trackcom" pos="2.6 -2.6 0.9" xyaxes="0.7071 0.7071 0 -0.17 0.17 0.97" />
       <geom name="pelvis_geom" type="capsule" size="0.09" fromto="0 -0.07 0.05 0 0.07 0.05" mass="7.819" />
+      <geom name="glutes_geom" type="capsule" size="0.07" fromto="-0.03 -0.085 -0.008 -0.03 0.085 -0.008" mass="0" />
       <body name="abdomen" pos="-0.0073152 0 0.206881">
         <joint name="abdomen_y" axis="0 1 0" range="-0.52359878 0.78539816" damping="200" />
         <joint name="abdomen_x" axis="1 0 0" range="-0.52359878 0.52359878" damping="200" />
