@@ -44,6 +44,11 @@ class EnvConfig:
     # reward hardly tells 3 cm from 7; a run may train with a sharper one (a checkpoint from
     # before it gets 45, what it was trained with)
     root_position_scale: float = rw.K_ROOT_POSITION
+    # r_rq's K (rad^-2): 40 scores the 1.8 deg the shipped policy's root tilts from the truth's
+    # on the sit takes 0.96 and the placed regressor's 1.2 deg 0.98, while E_root, which weighs
+    # an orientation error by the root's distance from the origin, tells them apart; a run may
+    # train with a sharper one (a checkpoint from before it gets 40)
+    root_orientation_scale: float = rw.K_ROOT_ORIENTATION
     # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
     # from before it gets the default
     failsafe: FailSafe = field(default_factory=FailSafe)

@@ -85,7 +85,8 @@ def _terms(envs: list["EgoPoseEnv"], qpos, qvel, xpos, xquat) -> dict[str, np.nd
         local, np.stack([r.gt_local_quat[t] for r, t in refs]), ee,
         np.stack([r.gt_ee[t] for r, t in refs]), L.root_linvel(qvel), L.root_linvel(gt_v),
         L.root_angvel(qvel), L.root_angvel(gt_v), root_quat, L.root_quat(gt_q), root_pos,
-        L.root_pos(gt_q), envs[0].config.root_position_scale)
+        L.root_pos(gt_q), envs[0].config.root_position_scale,
+        envs[0].config.root_orientation_scale)
 
 
 def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):

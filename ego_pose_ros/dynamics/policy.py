@@ -49,9 +49,9 @@ CHECKPOINT_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
 OURS_CHECKPOINT = CHECKPOINT_DIR / "policy_ours.pt"
 # what the physics node, `ego_pose run` and fine-tuning use unless told otherwise: the best
 # shipped policy (ours with residual root forces and VIO in its state, on the stiffer floor
-# with a box that slides, trained under a 0.7 m head test: a third of the resets of the 0.5 m
-# one at 2 % more root error; its card says how it compares)
-DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours_rfc_vio_box_head07.pt"
+# with a box that slides, under a 0.7 m head test, trained on on the body with the glutes
+# with a sharper root orientation term; its card says how it compares)
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours_rfc_vio_box_glutes.pt"
 
 
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:

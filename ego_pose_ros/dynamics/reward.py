@@ -84,11 +84,14 @@ def _squared_norm(a, b, axes: int) -> np.ndarray:
 
 def reward_term_arrays(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang, ang_hat,
                        root_quat_wxyz, root_quat_hat_wxyz, root_pos, root_pos_hat,
-                       root_position_scale: float = K_ROOT_POSITION) -> dict[str, np.ndarray]:
+                       root_position_scale: float = K_ROOT_POSITION,
+                       root_orientation_scale: float = K_ROOT_ORIENTATION
+                       ) -> dict[str, np.ndarray]:
     """The five terms of N samples at once, each (N,): ``local_quat`` (N, B-1, 4) x y z w,
     ``ee`` (N, E, 3), ``lin`` and ``ang`` (N, 3), ``root_quat_wxyz`` (N, 4), ``root_pos``
-    (N, 3), and the same shapes for the ground truth. ``root_position_scale`` is r_rp's K
-    (EnvConfig's: a run may train with a sharper one)."""
+    (N, 3), and the same shapes for the ground truth. ``root_position_scale`` and
+    ``root_orientation_scale`` are r_rp's and r_rq's K (EnvConfig's: a run may train with
+    sharper ones)."""
     pose = rotation_angle(local_quat, local_quat_hat)
     root = rotation_angle(np.asarray(root_quat_wxyz)[..., _XYZW],
                           np.asarray(root_quat_hat_wxyz)[..., _XYZW])
@@ -97,7 +100,7 @@ def reward_term_arrays(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang
         "r_e": np.exp(-K_END_EFFECTOR * _squared_norm(ee, ee_hat, 2)),
         "r_rv": np.exp(-_squared_norm(lin, lin_hat, 1)
                        - K_ROOT_ANGULAR_VEL * _squared_norm(ang, ang_hat, 1)),
-        "r_rq": np.exp(-K_ROOT_ORIENTATION * root ** 2),
+        "r_rq": np.exp(-root_orientation_scale * root ** 2),
         "r_rp": np.exp(-root_position_scale * _squared_norm(root_pos, root_pos_hat, 1)),
     }
 

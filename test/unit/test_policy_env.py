@@ -91,6 +91,24 @@ def test_a_sharper_root_position_scale_is_the_envs_and_old_checkpoints_keep_45(r
     assert rp[200.0] < rp[45.0] < 1.0
 
 
+def test_a_sharper_root_orientation_scale_is_the_envs_and_old_checkpoints_keep_40(refs, layout):
+    from ego_pose_ros.dynamics.reward import rotation_angle
+
+    old = EnvConfig().to_dict()
+    del old["root_orientation_scale"]  # a checkpoint written before the field
+    assert EnvConfig.from_dict(old).root_orientation_scale == rw.K_ROOT_ORIENTATION == 40.0
+    rq = {}
+    for k in (40.0, 200.0):
+        env = EgoPoseEnv(refs, layout, "ours", EnvConfig(root_orientation_scale=k))
+        env.reset(options={"take": 0, "frame": 10})
+        env.step(np.full(layout.num_joints, 0.2))
+        xyzw = [1, 2, 3, 0]
+        angle = rotation_angle(env.sim.qpos()[3:7][xyzw], refs[0].gt_qpos[11][3:7][xyzw])
+        rq[k] = env.terms()["r_rq"]
+        assert rq[k] == pytest.approx(np.exp(-k * angle ** 2))
+    assert rq[200.0] < rq[40.0] < 1.0
+
+
 def test_the_contact_is_the_configs_in_training_and_at_test_and_old_checkpoints_keep_mujocos(
         refs, layout):
     from ego_pose_ros.dynamics.policy import PolicyRunner

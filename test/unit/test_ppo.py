@@ -232,6 +232,12 @@ def test_the_shipped_configs_nest_the_environment_and_the_optimiser(tmp_path):
     assert sharp.env.root_position_scale == 200.0 and vio.env.root_position_scale == 45.0
     assert dataclasses.replace(sharp, max_minutes=vio.max_minutes,
                                env=dataclasses.replace(sharp.env, root_position_scale=45.0)) == vio
+    # the glutes run is the shipped default's with r_rq's K 200 and a longer budget
+    head07 = PPOConfig.from_yaml(config / "train_policy_rfc_vio_box_head07.yaml")
+    glutes = PPOConfig.from_yaml(config / "train_policy_rfc_vio_box_glutes.yaml")
+    assert glutes.env.root_orientation_scale == 200.0 == 5 * head07.env.root_orientation_scale
+    assert dataclasses.replace(glutes, max_minutes=head07.max_minutes, env=dataclasses.replace(
+        glutes.env, root_orientation_scale=40.0)) == head07
     assert FinetuneConfig.from_yaml(config / "finetune.yaml") == FinetuneConfig()
     # the longer fine-tuning differs from the default in its optimiser's step, batch and
     # stopping rule only
