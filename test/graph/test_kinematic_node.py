@@ -52,7 +52,9 @@ def test_kinematic_pose_for_the_images_with_their_stamps():
         code, err = wait_exit(player, 5)
         assert code == 0, err
         n = len(truth.image_stamps_ns)
-        spin_until(executor, lambda: len(roots) >= 0.95 * n, 20,
+        # the node drains the reliable link's queue after the player ends: 20 s was short on a
+        # fresh clone's first run (175 of 202 in time; 12 s for the whole test when rerun)
+        spin_until(executor, lambda: len(roots) >= 0.95 * n, 60,
                    f"/ego/kinematic/root for 95% of {n} images (got {len(roots)})")
     finally:
         results = {name: stop(p) for name, p in procs.items()}
