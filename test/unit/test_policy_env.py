@@ -76,37 +76,33 @@ def test_reward_terms_against_hand_computed_values():
         rw.RewardWeights(r_p=0.9)
 
 
-def test_a_sharper_root_position_scale_is_the_envs_and_old_checkpoints_keep_45(refs, layout):
+def _root_position_error2(qpos, gt_qpos):
+    d = qpos[:3] - gt_qpos[:3]
+    return (d * d).sum()
+
+
+def _root_orientation_error2(qpos, gt_qpos):
+    xyzw = [1, 2, 3, 0]
+    return rw.rotation_angle(qpos[3:7][xyzw], gt_qpos[3:7][xyzw]) ** 2
+
+
+@pytest.mark.parametrize("field, term, default, error2", [
+    ("root_position_scale", "r_rp", 45.0, _root_position_error2),
+    ("root_orientation_scale", "r_rq", 40.0, _root_orientation_error2)])
+def test_a_sharper_root_scale_is_the_envs_and_old_checkpoints_keep_the_default(
+        refs, layout, field, term, default, error2):
     old = EnvConfig().to_dict()
-    del old["root_position_scale"]  # a checkpoint written before the field
-    assert EnvConfig.from_dict(old).root_position_scale == rw.K_ROOT_POSITION == 45.0
-    rp = {}
-    for k in (45.0, 200.0):
-        env = EgoPoseEnv(refs, layout, "ours", EnvConfig(root_position_scale=k))
+    del old[field]  # a checkpoint written before the field
+    assert getattr(EnvConfig.from_dict(old), field) == default
+    assert (rw.K_ROOT_POSITION, rw.K_ROOT_ORIENTATION) == (45.0, 40.0)
+    r = {}
+    for k in (default, 200.0):
+        env = EgoPoseEnv(refs, layout, "ours", EnvConfig(**{field: k}))
         env.reset(options={"take": 0, "frame": 10})
         env.step(np.full(layout.num_joints, 0.2))
-        d = env.sim.qpos()[:3] - refs[0].gt_qpos[11][:3]
-        rp[k] = env.terms()["r_rp"]
-        assert rp[k] == pytest.approx(np.exp(-k * (d * d).sum()))
-    assert rp[200.0] < rp[45.0] < 1.0
-
-
-def test_a_sharper_root_orientation_scale_is_the_envs_and_old_checkpoints_keep_40(refs, layout):
-    from ego_pose_ros.dynamics.reward import rotation_angle
-
-    old = EnvConfig().to_dict()
-    del old["root_orientation_scale"]  # a checkpoint written before the field
-    assert EnvConfig.from_dict(old).root_orientation_scale == rw.K_ROOT_ORIENTATION == 40.0
-    rq = {}
-    for k in (40.0, 200.0):
-        env = EgoPoseEnv(refs, layout, "ours", EnvConfig(root_orientation_scale=k))
-        env.reset(options={"take": 0, "frame": 10})
-        env.step(np.full(layout.num_joints, 0.2))
-        xyzw = [1, 2, 3, 0]
-        angle = rotation_angle(env.sim.qpos()[3:7][xyzw], refs[0].gt_qpos[11][3:7][xyzw])
-        rq[k] = env.terms()["r_rq"]
-        assert rq[k] == pytest.approx(np.exp(-k * angle ** 2))
-    assert rq[200.0] < rq[40.0] < 1.0
+        r[k] = env.terms()[term]
+        assert r[k] == pytest.approx(np.exp(-k * error2(env.sim.qpos(), refs[0].gt_qpos[11])))
+    assert r[200.0] < r[default] < 1.0
 
 
 def test_the_contact_is_the_configs_in_training_and_at_test_and_old_checkpoints_keep_mujocos(
