@@ -75,6 +75,7 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
                           ("train_policy_rfc_vio_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_rfc_vio_stiff_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_rfc_vio_box_cross_subject.yaml", "ours_rfc"),
+                          ("train_policy_rfc_vio_box_glutes_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_ours_today_cross_subject.yaml", "ours")):
         cfg = PPOConfig.from_yaml(config / name)
         assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
@@ -118,6 +119,11 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
     assert head.env.failsafe.max_head_m == 0.7
     assert dataclasses.replace(head, max_minutes=box.max_minutes, env=dataclasses.replace(
         head.env, failsafe=box.env.failsafe)) == box
+    # the cross-subject glutes run is the shipped default's recipe on other takes
+    glutes = PPOConfig.from_yaml(config / "train_policy_rfc_vio_box_glutes.yaml")
+    glutes_cross = PPOConfig.from_yaml(
+        config / "train_policy_rfc_vio_box_glutes_cross_subject.yaml")
+    assert dataclasses.replace(glutes_cross, split_key=glutes.split_key) == glutes
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
 
