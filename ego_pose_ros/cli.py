@@ -145,6 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the policy tracks: the regressor's VIO-placed poses among the "
                         "estimated objects (default, the method online), or the ground truth "
                         "among the true objects (an imitation policy's test)")
+    p.add_argument("--floor-margin", type=float, metavar="M",
+                   help="run on a floor with this contact margin (m, at most 0.01) instead of "
+                        "the one the policy was trained on: what a floor does to a policy "
+                        "not trained for it")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=v._evaluate_policy)
 

@@ -163,7 +163,8 @@ def _evaluate_policy(args: argparse.Namespace) -> int:
 
     result = evaluate_policy(args.data, args.policy, args.split, args.kinematic,
                              progress=not args.json, takes=args.takes,
-                             targets=args.targets, split_key=args.split_key)
+                             targets=args.targets, split_key=args.split_key,
+                             floor_margin=args.floor_margin)
     print(json.dumps(summary_json(result), indent=1) if args.json else format_table(result))
     return 0
 

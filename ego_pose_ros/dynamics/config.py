@@ -30,6 +30,11 @@ class EnvConfig:
     # sliding it (it slides first only below depth / (2 height), 0.32 for the box at 1 m), so
     # the captured pushes could not be performed; see docs/PERFORMANCE.md
     box_friction: float = 1.0
+    # the floor's contact margin (m, SceneSim's floor_margin): where the floor starts to push
+    # on a sole. 0 (MuJoCo's, and checkpoints from before it) lets a loaded sole sink into the
+    # floor before the contact holds it (1.6 mm on average on the avoid takes at 210 Hz and
+    # 0.0096 s); see docs/PERFORMANCE.md for what a margin measured
+    floor_margin: float = 0.0
     start_frames: tuple = ()  # draw the start among these frames only (empty: any frame)
     # share of episodes that start from the kinematic pose of the frame (moving with the
     # kinematic velocities, placed at the true root position and heading) instead of the

@@ -20,6 +20,9 @@ from ego_pose_ros.scene.objects import SceneObject
 
 # solref's time constant (s) of every contact as the scene is built: MuJoCo's default
 MUJOCO_CONTACT_TIMECONST = 0.02
+# the largest floor margin SceneSim takes (m): beyond a centimetre an unloaded sole would rest
+# visibly above the floor
+MAX_FLOOR_MARGIN_M = 0.01
 # a geom's sliding friction as the scene is built: MuJoCo's default
 MUJOCO_FRICTION = 1.0
 
@@ -38,14 +41,18 @@ class SceneSim:
                  physics_hz: float = 150.0, substeps: int = 5,
                  model_from: "SceneSim | None" = None,
                  contact_timeconst: float = MUJOCO_CONTACT_TIMECONST,
-                 box_friction: float = MUJOCO_FRICTION):
+                 box_friction: float = MUJOCO_FRICTION, floor_margin: float = 0.0):
         """``model_from``: a simulation of the same scene whose (read-only) model this one
         shares, with its own state; building a scene's model costs 16 ms and 2.3 MB, its
         state 1 ms and 0.6 MB. ``contact_timeconst``: solref's time constant (s) of every
         contact, at least two physics steps (the stiffest contact MuJoCo keeps stable; below
         that it would clamp it). ``box_friction``: the sliding friction of every movable
         object's geoms, which take precedence (MuJoCo's geom priority) in each contact they
-        make, with the floor and with the hands."""
+        make, with the floor and with the hands. ``floor_margin`` (m): the floor geom's contact
+        margin, the distance above the plane where its contacts start to push (MuJoCo's
+        geom margin; 0, as built, by default): a soft contact pushes only once it has sunk,
+        so a loaded sole sits that much less deep in the floor, and an unloaded one rests up
+        to that much above it."""
         if abs(substeps / physics_hz - 1 / 30) > 1e-9:
             raise ValueError(f"{substeps} substeps at {physics_hz} Hz make a control step of "
                              f"{substeps / physics_hz:.4f} s; expected 1/30 s")
@@ -55,13 +62,17 @@ class SceneSim:
                              f"{contact_timeconst:g} s")
         if not box_friction > 0:
             raise ValueError(f"box_friction must be > 0, found {box_friction!r}")
+        if not 0.0 <= floor_margin <= MAX_FLOOR_MARGIN_M:
+            raise ValueError(f"floor_margin must be within [0, {MAX_FLOOR_MARGIN_M}] m, found "
+                             f"{floor_margin!r}")
         self.objects = list(objects)
         self.layout = layout
         if model_from is not None:
             if (model_from.names != self.names or model_from.tracker.substeps != substeps
                     or model_from.model.opt.timestep != 1.0 / physics_hz
                     or model_from.contact_timeconst != contact_timeconst
-                    or model_from.box_friction != box_friction):
+                    or model_from.box_friction != box_friction
+                    or model_from.floor_margin != floor_margin):
                 raise ValueError("model_from must simulate the same objects at the same rate "
                                  "with the same contacts")
             self.model, self.object_layout = model_from.model, model_from.object_layout
@@ -75,7 +86,10 @@ class SceneSim:
                 geoms = np.isin(self.model.geom_bodyid, movable)
                 self.model.geom_friction[geoms, 0] = box_friction
                 self.model.geom_priority[geoms] = 1
+            if floor_margin:  # else the scene as built, bit for bit
+                self.model.geom_margin[self.model.geom("floor").id] = floor_margin
         self.contact_timeconst, self.box_friction = contact_timeconst, box_friction
+        self.floor_margin = floor_margin
         self.tracker = PDTracker(self.model, layout, substeps, servo=True)
         self.data = self.tracker.data
         self._boxes = [_bounding_box(o) for o in self.objects]
@@ -90,7 +104,7 @@ class SceneSim:
                    model_from: "SceneSim | None" = None) -> "SceneSim":
         """The scene simulated with an EnvConfig's physics (rate, substeps, contacts)."""
         return cls(objects, layout, config.physics_hz, config.substeps, model_from,
-                   config.contact_timeconst, config.box_friction)
+                   config.contact_timeconst, config.box_friction, config.floor_margin)
 
     def place_fixed(self, obj: SceneObject) -> None:
         """Move the fixed object ``obj.name`` to ``obj``'s position and yaw. The model is this

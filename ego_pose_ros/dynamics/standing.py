@@ -49,7 +49,8 @@ def on_floor(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray) -> np
 def standing_sim(layout: JointLayout, joint_angles: np.ndarray, physics_hz: float = 150.0,
                  substeps: int = 5, **contacts) -> SceneSim:
     """An empty scene with the pose of these hinge angles upright at the origin, its lowest
-    sole point on the floor, at rest (``contacts``: SceneSim's ``contact_timeconst``)."""
+    sole point on the floor, at rest (``contacts``: SceneSim's ``contact_timeconst``,
+    ``floor_margin``)."""
     sim = SceneSim([], layout, physics_hz, substeps, **contacts)
     q = layout.compose_qpos(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]),
                             np.asarray(joint_angles, float))

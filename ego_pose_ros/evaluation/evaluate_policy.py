@@ -34,19 +34,22 @@ from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.scene.objects import SceneObject
 
 TABLE_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "success", "foot_skate_mm",
-              "penetration_mm", "fall_resets", "failsafe_resets", "force_N", "torque_Nm",
-              "root_cm", "tilt_deg", "yaw_deg")
+              "penetration_mm", "float_mm", "fall_resets", "failsafe_resets", "force_N",
+              "torque_Nm", "root_cm", "tilt_deg", "yaw_deg")
 
 
 def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
                     split: str = "test", kinematic: str | Path | None = None,
                     progress: bool = False, takes: int | None = None,
-                    targets: str = "kinematic", split_key: str = "split") -> dict:
+                    targets: str = "kinematic", split_key: str = "split",
+                    floor_margin: float | None = None) -> dict:
     """The policy and PD tracking of the same targets over a split: as it runs online
     (``targets="kinematic"``: the regressor's VIO-placed poses, the marker estimator's
     objects), or tracking the ground truth among the objects where they truly are
     (``"truth"``: what an imitation policy is scored on). ``split_key``: the manifest's
-    split, ``cross_subject_split`` for the held-out subjects."""
+    split, ``cross_subject_split`` for the held-out subjects. ``floor_margin`` (m): run both
+    on a floor with this contact margin instead of the policy's own (EnvConfig.floor_margin):
+    what a floor would do to a policy not trained on it."""
 
     if targets not in TARGETS:
         raise ValueError(f"targets must be one of {TARGETS}, found {targets!r}")
@@ -55,6 +58,9 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
     model = load_model()
     layout = JointLayout.from_model(model)
     trained = PolicyRunner.from_checkpoint(policy, layout)
+    if floor_margin is not None:
+        trained = PolicyRunner(trained.payload, layout, dataclasses.replace(
+            trained.env_config, floor_margin=float(floor_margin)))
     runners = {"policy": trained,
                "zero_residual": PolicyRunner(None, layout, trained.env_config)}
     sel = None if split == "all" else split
@@ -81,7 +87,8 @@ def evaluate_policy(data_dir: str | Path, policy: str | Path | None = None,
         per_take.append(entry)
     return {**{k: aggregate_rows(v) for k, v in rows.items()},
             "split": split, "split_key": split_key, "targets": targets, "takes": per_take,
-            "policy_checkpoint": str(policy or "shipped")}
+            "policy_checkpoint": str(policy or "shipped"),
+            "floor_margin": trained.env_config.floor_margin}
 
 
 def summary_json(result: dict) -> dict:
@@ -93,8 +100,10 @@ def summary_json(result: dict) -> dict:
 def format_table(result: dict) -> str:
     key = "" if result.get("split_key", "split") == "split" else f" of {result['split_key']}"
     lines = [f"split {result['split']}{key}: {result['policy']['overall']['takes']} takes, "
-             f"{result.get('targets', 'kinematic')} targets (resets: mean per take; success: "
-             f"share of the takes with an interaction)",
+             f"{result.get('targets', 'kinematic')} targets"
+             + (f", floor margin {1000 * result['floor_margin']:g} mm"
+                if result.get("floor_margin") else "")
+             + " (resets: mean per take; success: share of the takes with an interaction)",
              f"{'action':8s} {'method':14s} " + " ".join(f"{k:>15s}" for k in TABLE_KEYS)]
     actions = [a for a in (*REPORT_ORDER, "overall") if a in result["policy"]]
     for action in actions:

@@ -16,6 +16,10 @@ plain arrays; :func:`evaluate_motion` computes them all from two qpos sequences.
   frame pairs where it is in contact (below CONTACT_HEIGHT_M in both frames).
 - ground penetration: mean over frames of how far the lowest sole point is below the floor
   (mm; 0 for a frame above it).
+- floating: mean, over the frames whose lowest sole point is within CONTACT_HEIGHT_M of the
+  floor, of how far it is above it (mm; 0 for a frame in it): a body that hovers over the
+  floor instead of standing on it. With penetration it reads a contact model both ways (a
+  floor margin trades one for the other).
 - where E_root lies (:func:`root_errors`): root_cm, the mean distance of the root from the
   truth's (cm); tilt_deg, the mean angle between their up axes; yaw_deg, the mean absolute
   heading difference. E_root's translation column is t - R R_hat^T t_hat, so an orientation
@@ -36,7 +40,7 @@ from ego_pose_ros.humanoid.layout import JointLayout
 
 CONTACT_HEIGHT_M = 0.02
 METRIC_KEYS = ("E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "foot_skate_mm",
-               "penetration_mm", "root_cm", "tilt_deg", "yaw_deg")
+               "penetration_mm", "float_mm", "root_cm", "tilt_deg", "yaw_deg")
 
 
 def _same_length(name: str, a: np.ndarray, b: np.ndarray) -> None:
@@ -118,6 +122,17 @@ def penetration_mm(points: np.ndarray) -> float:
     return float(depth.mean() * 1000.0)
 
 
+def float_mm(points: np.ndarray, contact_height: float = CONTACT_HEIGHT_M) -> float:
+    """points: (T, P, 3) sole points: the mean height (mm) of the lowest one above the floor
+    over the frames where it is below ``contact_height`` (in contact or about to be), 0 for a
+    frame below the floor; 0 when no frame is."""
+    low = points[..., 2].min(axis=1)
+    near = low < contact_height
+    if not near.any():
+        return 0.0
+    return float(np.maximum(0.0, low[near]).mean() * 1000.0)
+
+
 def foot_points(layout: JointLayout, site_pos: np.ndarray) -> np.ndarray:
     """(T, P, 3) world positions of the sole points (heel and toe of each foot): each point
     counts as in contact, and can skate, on its own."""
@@ -142,6 +157,7 @@ def evaluate_motion(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray
         "E_mpjpe": e_mpjpe_mm(est.body_pos[:, layout.mpjpe_ids], gt.body_pos[:, layout.mpjpe_ids]),
         "foot_skate_mm": foot_skate_mm(foot_points(layout, est.site_pos)),
         "penetration_mm": penetration_mm(est.site_pos[:, layout.foot_site_ids]),
+        "float_mm": float_mm(est.site_pos[:, layout.foot_site_ids]),
         **root_errors(M, M_hat),
     }
 

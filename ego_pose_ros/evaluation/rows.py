@@ -2,7 +2,8 @@
 table (``ego_pose evaluate``'s results.json and RESULTS.md, ``ego_pose evaluate-policy``).
 
 MAIN_KEYS are the seed's four metrics; EXTRA_KEYS what a reader of a physics estimate also
-needs: the world-frame joint error, foot skating and penetration (physical plausibility),
+needs: the world-frame joint error, foot skating, penetration and floating (physical
+plausibility),
 interaction success, the resets (falls and fail-safe apart) and the mean help the root got
 (force and torque per frame, zero but for residual root forces); ROOT_KEYS where E_root lies
 (position in cm, tilt and heading in degrees: evaluation/metrics.py, root_errors).
@@ -18,8 +19,8 @@ from ego_pose_ros.evaluation.interaction import interaction_success
 from ego_pose_ros.evaluation.metrics import evaluate_motion
 
 MAIN_KEYS = ("E_root", "E_joint", "E_vel", "A_accel")
-EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "success", "fall_resets",
-              "failsafe_resets", "force_N", "torque_Nm")
+EXTRA_KEYS = ("E_mpjpe", "foot_skate_mm", "penetration_mm", "float_mm", "success",
+              "fall_resets", "failsafe_resets", "force_N", "torque_Nm")
 ROOT_KEYS = ("root_cm", "tilt_deg", "yaw_deg")
 ROW_KEYS = MAIN_KEYS + EXTRA_KEYS + ROOT_KEYS
 # ground_truth_pd: plain PD tracking of the true poses (what a body with no balance of its own

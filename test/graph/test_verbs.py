@@ -60,7 +60,7 @@ def test_evaluate_policy_cli_json(sample_data, tiny_policy):
         assert set(method) == {"sit", "push", "avoid", "overall"}
         for row in method.values():
             assert set(row) == {"E_root", "E_joint", "E_vel", "A_accel", "E_mpjpe", "success",
-                                "foot_skate_mm", "penetration_mm", "fall_resets",
+                                "foot_skate_mm", "penetration_mm", "float_mm", "fall_resets",
                                 "failsafe_resets", "force_N", "torque_Nm", "root_cm",
                                 "tilt_deg", "yaw_deg"}
             assert all(np.isfinite(v) for v in row.values())  # sit, push, avoid: a success

@@ -99,6 +99,16 @@ def test_penetration_depth():
     assert M.penetration_mm(pts + [0, 0, 0.1]) == 0.0
 
 
+def test_floating_height():
+    pts = np.zeros((4, 2, 3))
+    pts[:, 1, 2] = 0.3  # the other foot in the air
+    pts[0, 0, 2] = 0.004  # 4 mm above the floor
+    pts[1, 0, 2] = -0.003  # in it: 0
+    pts[2, 0, 2] = 0.5  # both feet up (a flight or a seat): not counted
+    assert M.float_mm(pts) == pytest.approx(4.0 / 3)
+    assert M.float_mm(pts + [0, 0, 1.0]) == 0.0  # never near the floor
+
+
 def test_shape_mismatch_is_a_clear_error():
     with pytest.raises(ValueError, match="differ in shape"):
         M.e_joint(np.zeros((3, 4)), np.zeros((4, 4)))
@@ -131,3 +141,7 @@ def test_evaluate_motion_on_the_humanoid(model, layout, retargeted):
     assert out["root_cm"] == pytest.approx(2.0) and out["tilt_deg"] == pytest.approx(0, abs=1e-5)
     assert out["E_joint"] == 0.0
     assert out["penetration_mm"] <= same["penetration_mm"]
+    hover = gt.copy()
+    hover[:, layout.root_qpos + 2] += 0.005  # 5 mm higher: the soles hover
+    above = M.evaluate_motion(model, layout, hover, gt, 30.0)
+    assert above["float_mm"] > same["float_mm"] + 2.0

@@ -190,6 +190,20 @@ def test_an_imitation_policy_is_scored_tracking_the_truth(sample_data, tiny_poli
         evaluate_policy(sample_data, tiny_policy, "all", takes=1, targets="vio")
 
 
+def test_a_policy_can_be_scored_on_a_floor_with_a_margin(sample_data, tiny_policy):
+    from ego_pose_ros.evaluation.evaluate_policy import evaluate_policy, format_table
+
+    own = evaluate_policy(sample_data, tiny_policy, "all", takes=1, targets="truth")
+    lifted = evaluate_policy(sample_data, tiny_policy, "all", takes=1, targets="truth",
+                             floor_margin=0.005)
+    assert (own["floor_margin"], lifted["floor_margin"]) == (0.0, 0.005)
+    assert "floor margin" not in format_table(own)
+    assert "truth targets, floor margin 5 mm" in format_table(lifted)
+    for name in ("policy", "zero_residual"):  # both on the margin: the soles sink less
+        a, b = own[name]["overall"], lifted[name]["overall"]
+        assert b["penetration_mm"] < 0.8 * a["penetration_mm"]
+
+
 def test_the_held_out_subjects_are_scored_with_the_cross_subject_split(sample_data, tiny_policy):
     from ego_pose_ros.evaluation.evaluate_policy import evaluate_policy, format_table
 

@@ -33,13 +33,15 @@ def test_walk_falls_counts_and_resets(model, layout):
     assert out.falls == sum(out.per_motion.values()) and out.per_motion["walk"] >= 1
 
 
-def _standing_sink_mm(layout, physics_hz: float, substeps: int, timeconst: float) -> float:
+def _standing_sink_mm(layout, physics_hz: float, substeps: int, timeconst: float,
+                      floor_margin: float = 0.0) -> float:
     """How deep (mm) the lowest sole point of the neutral pose sits below the floor, on
     average over its second and third second of standing under PD at its own pose."""
     from ego_pose_ros.dynamics.standing import standing_sim
 
     angles = stand_pose(layout, np.zeros((1, layout.num_joints)))
-    sim = standing_sim(layout, angles, physics_hz, substeps, contact_timeconst=timeconst)
+    sim = standing_sim(layout, angles, physics_hz, substeps, contact_timeconst=timeconst,
+                       floor_margin=floor_margin)
     lows = []
     for t in range(90):
         assert not sim.step(angles)
@@ -52,6 +54,24 @@ def test_a_stiffer_contact_lets_the_soles_sink_less(layout):
     default = _standing_sink_mm(layout, 150.0, 5, 0.02)
     stiff = _standing_sink_mm(layout, 210.0, 7, 0.0096)
     assert 0.0 < stiff < 0.6 * default  # resting on the floor, not bouncing off it
+
+
+def test_a_floor_margin_holds_the_soles_above_the_floor_by_less_than_the_margin(layout):
+    import pytest
+
+    from ego_pose_ros.dynamics.sim import SceneSim
+
+    sink = _standing_sink_mm(layout, 210.0, 7, 0.0096)
+    lifted = _standing_sink_mm(layout, 210.0, 7, 0.0096, floor_margin=0.002)
+    assert sink > 0.0  # without a margin the loaded soles sit in the floor
+    # with one they rest above it, by the margin less what the contact needs to sink
+    assert -2.0 < lifted < 0.0 and lifted == pytest.approx(sink - 2.0, abs=0.1)
+    with pytest.raises(ValueError,
+                       match=r"floor_margin must be within \[0, 0.01\] m, found -0.001"):
+        SceneSim([], layout, 210.0, 7, floor_margin=-0.001)
+    margin = SceneSim([], layout, 210.0, 7, contact_timeconst=0.0096, floor_margin=0.002)
+    with pytest.raises(ValueError, match="with the same contacts"):
+        SceneSim([], layout, 210.0, 7, model_from=margin, contact_timeconst=0.0096)
 
 
 def test_a_contact_stiffer_than_two_physics_steps_is_refused(layout):
