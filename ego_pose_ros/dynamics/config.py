@@ -54,12 +54,25 @@ class EnvConfig:
     # an orientation error by the root's distance from the origin, tells them apart; a run may
     # train with a sharper one (a checkpoint from before it gets 40)
     root_orientation_scale: float = rw.K_ROOT_ORIENTATION
+    # the smoothness term's share of the reward (reward.py, r_acc: the simulated hinges'
+    # accelerations over the control step) and its K: reward = (1 - w) r + w r_acc before
+    # the root force term. 0 (and checkpoints from before it): no such term. A policy trained
+    # on and on gets jerkier (A_accel 16.6 -> 17.9 -> 19.5 over the default's last two 45-min
+    # segments) while the truth's joints accelerate half as much (README, "The physics policy")
+    smooth_weight: float = 0.0
+    smooth_scale: float = rw.K_JOINT_ACCEL
     # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
     # from before it gets the default
     failsafe: FailSafe = field(default_factory=FailSafe)
     # egopose: the hinge angles its absolute action is centred on (EgoPose's a_ref, the mean
     # training pose; empty: the zero pose, as checkpoints from before it were trained)
     action_ref: tuple = ()
+
+    def __post_init__(self):
+        if not 0.0 <= self.smooth_weight < 1.0:
+            raise ValueError(f"smooth_weight must lie in [0, 1), found {self.smooth_weight!r}")
+        if not self.smooth_scale > 0.0:
+            raise ValueError(f"smooth_scale must be > 0, found {self.smooth_scale!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)

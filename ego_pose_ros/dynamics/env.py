@@ -102,6 +102,8 @@ def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
     wrench = None if share is None else act.root_wrench(
         share, np.stack([L.root_quat(e.sim.data.qpos) for e in envs]))
     fell = np.empty(len(envs), bool)
+    before = np.stack([e.sim.data.qvel[L.joint_qvel] for e in envs]) if cfg.smooth_weight \
+        else None
     for i, e in enumerate(envs):
         fell[i] = e.sim.step(targets[i], None, None if wrench is None else wrench[i])
         e.t += 1
@@ -117,6 +119,10 @@ def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
     terminated = fell | lost | failsafe
     truncated = ~terminated & np.array([e.t >= e.end for e in envs])
     reward = rw.total(terms, cfg.weights)
+    if before is not None:
+        terms["r_acc"] = rw.smoothness_term((qvel[:, L.joint_qvel] - before) * FPS,
+                                            cfg.smooth_scale)
+        reward = (1.0 - cfg.smooth_weight) * reward + cfg.smooth_weight * terms["r_acc"]
     if share is not None:
         terms["r_rfc"] = act.rfc_term(share)
         reward = (1.0 - act.RFC_WEIGHT) * reward + act.RFC_WEIGHT * terms["r_rfc"]
@@ -146,7 +152,8 @@ class EgoPoseEnv(gym.Env):
                                             references[0].phi.shape[1],
                                             self.config.root_target, self.config.vio_head)
         self.variant = variant
-        self.reward_term_names = rw.TERMS + act.get(variant).reward_terms
+        self.reward_term_names = (rw.TERMS + (("r_acc",) if self.config.smooth_weight else ())
+                                  + act.get(variant).reward_terms)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_layout.dim,),
                                                 np.float32)
         self.action_space = gym.spaces.Box(-np.inf, np.inf,

@@ -50,8 +50,9 @@ OURS_CHECKPOINT = CHECKPOINT_DIR / "policy_ours.pt"
 # what the physics node, `ego_pose run` and fine-tuning use unless told otherwise: the best
 # shipped policy (ours with residual root forces and VIO in its state, on the stiffer floor
 # with a box that slides, under a 0.7 m head test, trained on on the body with the glutes
-# with a sharper root orientation term; its card says how it compares)
-DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours_rfc_vio_box_glutes.pt"
+# with a sharper root orientation term, then on a 2 mm floor margin with a smoothness term;
+# its card says how it compares)
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "policy_ours_rfc_vio_box_glutes_smooth.pt"
 
 
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:

@@ -1,4 +1,5 @@
-"""The five imitation reward terms of the training stage (DESIGN.md section 1, stage 2).
+"""The five imitation reward terms of the training stage (DESIGN.md section 1, stage 2), and
+the smoothness term a run may add.
 
 Each term is 1 at a perfect match and falls towards 0; the reward is their weighted sum, and
 the weights sum to 1, so the reward lies in [0, 1]. Against the ground truth (hat):
@@ -40,6 +41,13 @@ K_HEAD_POSITION = 10.0  # fine-tuning's r_hp (m^-2)
 K_HEAD_ORIENTATION = 10.0  # fine-tuning's r_hq (rad^-2)
 K_HEAD_VELOCITY = 0.1  # fine-tuning's r_hv ((m/s)^-2)
 K_ACTION = 1.0  # fine-tuning's r_a: the action taken near the pretrained policy's mean
+# r_acc = exp(-K mean_j a_j^2), a_j the simulated hinge accelerations over the control step
+# (rad/s^2): a smoothness term a run may add (EnvConfig.smooth_weight, off by default). K is
+# read under the training's action noise, which dominates a_j: the margin run's policy, its
+# mean action alone, has a median mean a^2 of 452 per frame on 12 training takes (the truth
+# 149; a development script), and K = ln 2 / 450 scored the noisy training samples 0.03 on
+# average, too low for a gradient (docs/PERFORMANCE.md); at 0.0003 they score about 0.45
+K_JOINT_ACCEL = 0.0003
 
 # lambda_t = exp(-k_lambda gap), gap = |h_lv_hat - h_lv|^2: the regressor's own head camera
 # linear velocity (camera frame, its integrated pose) against VIO's, (m/s)^2
@@ -112,6 +120,13 @@ def reward_terms(local_quat, local_quat_hat, ee, ee_hat, lin, lin_hat, ang, ang_
             root_quat_wxyz, root_quat_hat_wxyz, root_pos, root_pos_hat)
     terms = reward_term_arrays(*(np.asarray(a, float)[None] for a in args))
     return {k: float(v[0]) for k, v in terms.items()}
+
+
+def smoothness_term(joint_accel: np.ndarray, scale: float = K_JOINT_ACCEL) -> np.ndarray:
+    """(N,) r_acc = exp(-scale mean_j a_j^2) of (N, J) hinge accelerations (rad/s^2): 1 for a
+    body whose joints move at constant velocity."""
+    a = np.asarray(joint_accel, float)
+    return np.exp(-scale * (a * a).mean(axis=-1))
 
 
 def total(terms: dict, weights: RewardWeights):

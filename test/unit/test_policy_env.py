@@ -147,6 +147,48 @@ def test_the_box_friction_is_the_configs_and_old_checkpoints_keep_mujocos(refs, 
     assert np.all(default.sim.model.geom_priority == 0)  # the scene as built
 
 
+def test_the_floor_margin_is_the_configs_and_old_checkpoints_keep_none(refs, layout):
+    from ego_pose_ros.dynamics.policy import PolicyRunner
+
+    old = EnvConfig().to_dict()
+    del old["floor_margin"]  # a checkpoint written before the field
+    assert EnvConfig.from_dict(old).floor_margin == 0.0
+    margin = EnvConfig(physics_hz=210.0, substeps=7, contact_timeconst=0.0096,
+                       floor_margin=0.002)
+    env = EgoPoseEnv(refs, layout, "ours", margin)
+    env.reset(options={"take": 0, "frame": 10})
+    runner = PolicyRunner(None, layout, margin)
+    runner.reset(refs[0].kin_qpos[0])
+    for sim in (env.sim, runner.sim):
+        floor = sim.model.geom("floor").id
+        assert sim.model.geom_margin[floor] == 0.002
+        assert np.all(np.delete(sim.model.geom_margin, floor) == 0.0)  # the body's own
+    default = EgoPoseEnv(refs, layout, "ours", EnvConfig())
+    default.reset(options={"take": 0, "frame": 10})
+    assert np.all(default.sim.model.geom_margin == 0.0)  # the scene as built
+
+
+def test_the_smoothness_term_scores_the_hinge_accelerations_and_is_off_by_default(refs,
+                                                                                 layout):
+    from ego_pose_ros.dynamics import reward as rw
+
+    assert "r_acc" not in EgoPoseEnv(refs, layout, "ours").reward_term_names
+    smooth = EgoPoseEnv(refs, layout, "ours", EnvConfig(smooth_weight=0.1))
+    assert smooth.reward_term_names == rw.TERMS + ("r_acc",)
+    smooth.reset(options={"take": 0, "frame": 10, "init": "ground_truth"})
+    before = smooth.sim.data.qvel[layout.joint_qvel].copy()
+    _, reward, *_, info = smooth.step(np.full(layout.num_joints, 0.3))  # a jerk on every hinge
+    a = (smooth.sim.data.qvel[layout.joint_qvel] - before) * 30.0
+    r_acc = info["reward_terms"]["r_acc"]
+    assert r_acc == pytest.approx(np.exp(-rw.K_JOINT_ACCEL * np.mean(a * a)))
+    assert 0.0 < r_acc < 1.0
+    base = sum(getattr(EnvConfig().weights, k) * info["reward_terms"][k] for k in rw.TERMS)
+    assert reward == pytest.approx(0.9 * base + 0.1 * r_acc)
+    assert rw.smoothness_term(np.zeros((2, 5))).tolist() == [1.0, 1.0]
+    with pytest.raises(ValueError, match=r"smooth_weight must lie in \[0, 1\), found 1.0"):
+        EnvConfig(smooth_weight=1.0)
+
+
 def test_env_invariants(refs, layout):
     env = EgoPoseEnv(refs, layout, "ours")
     assert env.dt == pytest.approx(1 / 30)

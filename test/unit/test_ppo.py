@@ -76,6 +76,8 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
                           ("train_policy_rfc_vio_stiff_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_rfc_vio_box_cross_subject.yaml", "ours_rfc"),
                           ("train_policy_rfc_vio_box_glutes_cross_subject.yaml", "ours_rfc"),
+                          ("train_policy_rfc_vio_box_glutes_margin_smooth_cross_subject.yaml",
+                           "ours_rfc"),
                           ("train_policy_ours_today_cross_subject.yaml", "ours")):
         cfg = PPOConfig.from_yaml(config / name)
         assert (cfg.split_key, cfg.variant) == ("cross_subject_split", variant)
@@ -124,6 +126,11 @@ def test_the_cross_subject_configs_hold_the_subjects_out():
     glutes_cross = PPOConfig.from_yaml(
         config / "train_policy_rfc_vio_box_glutes_cross_subject.yaml")
     assert dataclasses.replace(glutes_cross, split_key=glutes.split_key) == glutes
+    # the cross-subject margin and smooth run: the default's last two segments' recipe in one
+    smooth_cross = PPOConfig.from_yaml(
+        config / "train_policy_rfc_vio_box_glutes_margin_smooth_cross_subject.yaml")
+    assert dataclasses.replace(smooth_cross, split_key=glutes.split_key) == PPOConfig.from_yaml(
+        config / "train_policy_rfc_vio_box_glutes_margin_smooth.yaml")
     kin = TrainConfig.from_yaml(config / "train_kinematic_cross_subject.yaml")
     assert kin.split_key == "cross_subject_split"
 
@@ -244,6 +251,18 @@ def test_the_shipped_configs_nest_the_environment_and_the_optimiser(tmp_path):
     assert glutes.env.root_orientation_scale == 200.0 == 5 * head07.env.root_orientation_scale
     assert dataclasses.replace(glutes, max_minutes=head07.max_minutes, env=dataclasses.replace(
         glutes.env, root_orientation_scale=40.0)) == head07
+    # the margin run is the glutes run on a floor with a 2 mm contact margin
+    margin = PPOConfig.from_yaml(config / "train_policy_rfc_vio_box_glutes_margin.yaml")
+    assert margin.env.floor_margin == 0.002 and glutes.env.floor_margin == 0.0
+    assert dataclasses.replace(margin, env=dataclasses.replace(margin.env,
+                                                               floor_margin=0.0)) == glutes
+    # the smooth run is the margin run with the smoothness term
+    from ego_pose_ros.dynamics.reward import K_JOINT_ACCEL
+    smooth = PPOConfig.from_yaml(config / "train_policy_rfc_vio_box_glutes_margin_smooth.yaml")
+    assert (smooth.env.smooth_weight, smooth.env.smooth_scale) == (0.2, K_JOINT_ACCEL)
+    assert margin.env.smooth_weight == 0.0
+    assert dataclasses.replace(smooth, env=dataclasses.replace(smooth.env,
+                                                               smooth_weight=0.0)) == margin
     assert FinetuneConfig.from_yaml(config / "finetune.yaml") == FinetuneConfig()
     # the longer fine-tuning differs from the default in its optimiser's step, batch and
     # stopping rule only
