@@ -122,10 +122,10 @@ def _advance(envs: list["EgoPoseEnv"], actions: np.ndarray):
     if before is not None:
         terms["r_acc"] = rw.smoothness_term((qvel[:, L.joint_qvel] - before) * FPS,
                                             cfg.smooth_scale)
-        reward = (1.0 - cfg.smooth_weight) * reward + cfg.smooth_weight * terms["r_acc"]
+        reward = rw.blend(reward, terms["r_acc"], cfg.smooth_weight)
     if share is not None:
         terms["r_rfc"] = act.rfc_term(share)
-        reward = (1.0 - act.RFC_WEIGHT) * reward + act.RFC_WEIGHT * terms["r_rfc"]
+        reward = rw.blend(reward, terms["r_rfc"], act.RFC_WEIGHT)
     info = {"reward_terms": terms, "fell": fell, "lost": lost, "failsafe": failsafe,
             "root_error_m": root_error, "frame": np.array([e.t for e in envs])}
     if wrench is not None:

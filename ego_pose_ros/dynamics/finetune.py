@@ -217,7 +217,7 @@ class FinetuneEnv(gym.Env):
         lam = float(self.lam[self.t]) if self.config.adaptive_lambda else None
         r = rw.finetune_total(terms, self.weights, lam)
         if "r_rfc" in terms:
-            r = (1.0 - act.RFC_WEIGHT) * r + act.RFC_WEIGHT * terms["r_rfc"]
+            r = rw.blend(r, terms["r_rfc"], act.RFC_WEIGHT)
         return float(r)
 
     def step(self, action, observe: bool = True):

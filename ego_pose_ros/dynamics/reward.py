@@ -129,6 +129,12 @@ def smoothness_term(joint_accel: np.ndarray, scale: float = K_JOINT_ACCEL) -> np
     return np.exp(-scale * (a * a).mean(axis=-1))
 
 
+def blend(reward, term, weight: float):
+    """(1 - weight) reward + weight term: how a term beyond the weighted sum (the root force
+    term, the smoothness term) enters the reward, keeping it in [0, 1]; floats or arrays."""
+    return (1.0 - weight) * reward + weight * term
+
+
 def total(terms: dict, weights: RewardWeights):
     """The weighted sum of the terms: of floats, or of arrays term by term."""
     return sum(getattr(weights, k) * terms[k] for k in TERMS)

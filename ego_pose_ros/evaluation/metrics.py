@@ -146,6 +146,7 @@ def evaluate_motion(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray
     _same_length("qpos", qpos, qpos_hat)
     dt = 1.0 / fps
     est, gt = forward_kinematics(model, qpos), forward_kinematics(model, qpos_hat)
+    feet = foot_points(layout, est.site_pos)
     p, p_hat = layout.joint_angles(qpos), layout.joint_angles(qpos_hat)
     M = root_transforms(layout.root_pos(qpos), layout.root_quat(qpos))
     M_hat = root_transforms(layout.root_pos(qpos_hat), layout.root_quat(qpos_hat))
@@ -155,9 +156,9 @@ def evaluate_motion(model: mujoco.MjModel, layout: JointLayout, qpos: np.ndarray
         "E_vel": e_vel(p, p_hat, dt),
         "A_accel": a_accel(p, dt),
         "E_mpjpe": e_mpjpe_mm(est.body_pos[:, layout.mpjpe_ids], gt.body_pos[:, layout.mpjpe_ids]),
-        "foot_skate_mm": foot_skate_mm(foot_points(layout, est.site_pos)),
-        "penetration_mm": penetration_mm(est.site_pos[:, layout.foot_site_ids]),
-        "float_mm": float_mm(est.site_pos[:, layout.foot_site_ids]),
+        "foot_skate_mm": foot_skate_mm(feet),
+        "penetration_mm": penetration_mm(feet),
+        "float_mm": float_mm(feet),
         **root_errors(M, M_hat),
     }
 
