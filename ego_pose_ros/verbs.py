@@ -47,6 +47,7 @@ def verb(handler):
 @verb
 def _inspect_motion(args: argparse.Namespace) -> int:
     from ego_pose_ros.humanoid.model import load_model
+    from ego_pose_ros.motion.posture import by_subject
     from ego_pose_ros.motion.retarget import RetargetConfig, format_report, load_motion
 
     if args.render and len(args.files) != 1:
@@ -74,6 +75,11 @@ def _inspect_motion(args: argparse.Namespace) -> int:
         errors = [r["fk_error_cm"] for r in reports]
         print(f"{len(reports)} clips, FK error mean {sum(errors) / len(errors):.4f} cm, "
               f"worst {max(errors):.4f} cm")
+        for subject, p in by_subject(reports).items():
+            clips = f"{p['clips']} clip" + "s" * (p["clips"] != 1)
+            print(f"  subject {subject} ({clips}): pelvis pitched "
+                  f"{p['pelvis_pitch_deg']:+.1f} deg forward, head turned "
+                  f"{p['head_pelvis_yaw_deg']:+.1f} deg from the pelvis")
     return 0
 
 

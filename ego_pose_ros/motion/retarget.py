@@ -44,6 +44,7 @@ from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model, reference_skeleton
 from ego_pose_ros.motion import floor, validate
 from ego_pose_ros.motion.motion import Defect, Motion
+from ego_pose_ros.motion.posture import posture
 from ego_pose_ros.motion.skeletons import DAZ, SkeletonMap, skeleton_map, source_bodies
 
 
@@ -110,6 +111,7 @@ class RetargetResult:
     skeleton: str = DAZ.name  # the SkeletonMap used
     scale: float = 1.0  # humanoid length per source length (the root path is scaled by it)
     rest_correction_deg: dict[str, float] = field(default_factory=dict)  # body -> angle
+    posture: dict[str, float] = field(default_factory=dict)  # motion.posture's means
 
     def report(self) -> dict:
         """What ``ego_pose inspect-motion --json`` prints."""
@@ -128,6 +130,7 @@ class RetargetResult:
             "skeleton": self.skeleton, "scale": round(self.scale, 4),
             "rest_correction_deg": {k: round(v, 2) for k, v in
                                     self.rest_correction_deg.items()},
+            "posture": {k: round(v, 2) for k, v in self.posture.items()},
         }
 
 
@@ -281,7 +284,7 @@ def retarget_clip(clip: BvhClip, model: mujoco.MjModel | None = None,
     motion = Motion(name, qpos, qvel, fps, str(clip.path), subject, source_frames, defects)
     return RetargetResult(motion, float(err.mean() * 100), float(err.max() * 100), per_joint,
                           -ground, beyond, clip.fps, (start, end - 1), skeleton.name,
-                          src.scale, src.rest_correction_deg)
+                          src.scale, src.rest_correction_deg, posture(model, qpos))
 
 
 def load_motion(path: str | Path, model: mujoco.MjModel | None = None,
@@ -301,6 +304,10 @@ def format_report(r: dict) -> str:
         "to put the lowest sole on the floor",
         f"  defects: {len(r['defects'])}",
     ]
+    if r.get("posture"):
+        lines.insert(2, f"  posture: pelvis pitched {r['posture']['pelvis_pitch_deg']:+.1f} deg "
+                        f"forward, head turned {r['posture']['head_pelvis_yaw_deg']:+.1f} deg "
+                        "from the pelvis (means)")
     for d in r["defects"]:
         frames = f" {d['frames']}" if d["frames"] else ""
         lines.append(f"    - {d['kind']}{frames}: {d['detail']} -> {d['action']}")

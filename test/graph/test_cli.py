@@ -34,7 +34,7 @@ def test_inspect_motion_json_has_the_promised_keys():
     out = run("inspect-motion", cmu_dir() / "07_12.bvh", "--json")
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout)
-    assert {"frames", "fps", "duration_s", "defects", "fk_error_cm"} <= set(report)
+    assert {"frames", "fps", "duration_s", "defects", "fk_error_cm", "posture"} <= set(report)
     assert report["fps"] == 30.0 and report["frames"] > 60
     assert report["duration_s"] == pytest.approx(report["frames"] / 30.0, abs=1e-3)
     assert "root_jump" in [d["kind"] for d in report["defects"]]
@@ -46,6 +46,10 @@ def test_inspect_motion_text_on_several_clips():
     assert out.returncode == 0, out.stderr
     assert "02_01.bvh: " in out.stdout and "uneven_floor" in out.stdout
     assert "2 clips, FK error mean" in out.stdout
+    # each subject's posture convention (motion/posture.py), one line per subject
+    assert "posture: pelvis pitched -3.5 deg forward" in out.stdout
+    assert "subject 02 (1 clip): pelvis pitched -3.5 deg forward" in out.stdout
+    assert "subject 03 (1 clip): pelvis pitched" in out.stdout
 
 
 def test_bad_file_fails_with_the_file_and_line(tmp_path):

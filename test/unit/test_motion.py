@@ -152,3 +152,52 @@ def test_a_teleport_in_the_middle_splits_the_clip(tmp_path):
     jump = [d for d in result.motion.defects if d.kind == "root_jump"]
     assert len(jump) == 1 and jump[0].frames == (399, 400)
     assert result.source_frames_kept == (4, 399)  # the longer part, before the jump
+
+
+def _root_rotated(model, rotation: Rotation) -> np.ndarray:
+    """The model's zero pose with its root turned by ``rotation``."""
+    q = model.qpos0.copy()
+    x, y, z, w = rotation.as_quat()
+    q[3:7] = [w, x, y, z]
+    return q[None]
+
+
+def test_posture_reads_the_pelvis_pitch_and_the_head_turn(model):
+    from ego_pose_ros.motion.posture import posture
+
+    upright = posture(model, _root_rotated(model, Rotation.identity()))
+    assert upright["pelvis_pitch_deg"] == pytest.approx(0.0, abs=1e-6)
+    # a root pitched 10 deg nose-down (about +y) leans forward by 10 deg, at any heading
+    for heading in (0.0, 70.0, -150.0):
+        r = Rotation.from_euler("ZY", [heading, 10.0], degrees=True)  # intrinsic
+        p = posture(model, _root_rotated(model, r))
+        assert p["pelvis_pitch_deg"] == pytest.approx(10.0, abs=1e-6)
+        assert p["head_pelvis_yaw_deg"] == pytest.approx(upright["head_pelvis_yaw_deg"],
+                                                         abs=1e-6)
+    # the head turned left by its neck hinges: positive yaw
+    q = _root_rotated(model, Rotation.identity())
+    neck = [j for j in range(model.njnt) if model.jnt_bodyid[j] == model.body("neck").id
+            and model.jnt_axis[j][2] > 0.9]
+    assert neck, "expected a neck hinge about the vertical axis"
+    q[0, model.jnt_qposadr[neck[0]]] = np.radians(20.0)
+    turned = posture(model, q)
+    assert turned["head_pelvis_yaw_deg"] == pytest.approx(upright["head_pelvis_yaw_deg"] + 20.0,
+                                                          abs=0.5)
+    with pytest.raises(ValueError, match="at least one frame"):
+        posture(model, np.zeros((0, model.nq)))
+
+
+def test_subjects_differ_in_their_pelvis_convention(retargeted):
+    """Measured on the shipped CMU walks: subject 07 is captured pelvis-forward, 02 and 06
+    pelvis-back; the reports carry it and the per-subject means group by subject."""
+    from ego_pose_ros.motion.posture import by_subject
+
+    reports = [r.report() for r in retargeted.values()]
+    assert all(set(r["posture"]) == {"pelvis_pitch_deg", "head_pelvis_yaw_deg"}
+               for r in reports)
+    subjects = by_subject(reports)
+    assert subjects["07"]["clips"] == sum(r["subject"] == "07" for r in reports) > 1
+    assert subjects["07"]["pelvis_pitch_deg"] > 5.0
+    assert subjects["02"]["pelvis_pitch_deg"] < 0.0 and subjects["06"]["pelvis_pitch_deg"] < 0.0
+    clip = [r for r in reports if r["file"] == "07_01.bvh"][0]
+    assert subjects["07"]["pelvis_pitch_deg"] != clip["posture"]["pelvis_pitch_deg"]
