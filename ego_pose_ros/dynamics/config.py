@@ -61,6 +61,16 @@ class EnvConfig:
     # segments) while the truth's joints accelerate half as much (README, "The physics policy")
     smooth_weight: float = 0.0
     smooth_scale: float = rw.K_JOINT_ACCEL
+    # training only: the share of episodes in which the kinematic targets stall, as a
+    # regressor does that stops following the person (a test take's regressor stands while
+    # the person sits down, README "The physics policy"): over a window of stale_target_s
+    # (shortest, longest; s) drawn inside the episode, each frame's target is the window's
+    # first pose placed on that frame's VIO camera, with zero hinge velocities
+    # (TakeReference.with_stale_targets). The reward still scores the truth, so the policy
+    # learns to follow VIO and the objects where its targets stop. 0 (and checkpoints from
+    # before it): never
+    stale_target_fraction: float = 0.0
+    stale_target_s: tuple = (0.5, 2.0)
     # ends an episode (training) and resets the humanoid (test) by one rule; a checkpoint
     # from before it gets the default
     failsafe: FailSafe = field(default_factory=FailSafe)
@@ -73,6 +83,13 @@ class EnvConfig:
             raise ValueError(f"smooth_weight must lie in [0, 1), found {self.smooth_weight!r}")
         if not self.smooth_scale > 0.0:
             raise ValueError(f"smooth_scale must be > 0, found {self.smooth_scale!r}")
+        if not 0.0 <= self.stale_target_fraction <= 1.0:
+            raise ValueError("stale_target_fraction must lie in [0, 1], found "
+                             f"{self.stale_target_fraction!r}")
+        s = self.stale_target_s
+        if not (len(s) == 2 and 0.0 < s[0] <= s[1]):
+            raise ValueError("stale_target_s must be (shortest, longest) seconds with "
+                             f"0 < shortest <= longest, found {s!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -82,6 +99,8 @@ class EnvConfig:
         d = dict(d)
         d["start_frames"] = tuple(d.get("start_frames", ()))
         d["action_ref"] = tuple(d.get("action_ref", ()))
+        if "stale_target_s" in d:
+            d["stale_target_s"] = tuple(float(x) for x in d["stale_target_s"])
         if "weights" in d:
             d["weights"] = rw.RewardWeights(**d["weights"])
         if isinstance(d.get("failsafe"), dict):

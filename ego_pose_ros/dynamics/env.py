@@ -29,6 +29,7 @@ from ego_pose_ros.dynamics.observation import (ObjectBatch, ObservationLayout, o
 from ego_pose_ros.dynamics.reference import FPS, TakeReference, local_body_quats, root_relative
 from ego_pose_ros.dynamics.sim import SceneSim
 from ego_pose_ros.humanoid.layout import JointLayout
+from ego_pose_ros.humanoid.model import load_model
 from ego_pose_ros.humanoid.placement import anchored, kinematic_state, root_yaw
 from ego_pose_ros.scene.objects import SceneObject
 
@@ -163,6 +164,7 @@ class EgoPoseEnv(gym.Env):
         self._sims: dict[int, SceneSim] = {}  # this environment's own states, latest last
         self.ref: TakeReference | None = None
         self.sim: SceneSim | None = None
+        self._humanoid = None  # the humanoid alone, to place stalled targets on VIO
         self.t = self.end = 0
 
     @property
@@ -198,6 +200,9 @@ class EgoPoseEnv(gym.Env):
             raise ValueError(f"start frame must lie in [0, {T - 2}] for take "
                              f"{self.ref.take_id} of {T} frames, found {start}")
         self.t, self.end = start, min(start + self.config.horizon, T - 1)
+        if (self.config.stale_target_fraction
+                and self.np_random.random() < self.config.stale_target_fraction):
+            self.ref = self._stale(self.ref, start)
         self.sim = self._sim(i)
         poses = {n: (p[start], self.ref.object_quat[n][start])
                  for n, p in self.ref.object_position.items()}
@@ -219,6 +224,18 @@ class EgoPoseEnv(gym.Env):
             raise ValueError(f"init must be 'ground_truth' or 'kinematic', found {init!r}")
         self.sim.reset(q, v, poses)
         return self._observation(), {"take": self.ref.take_id, "frame": start, "init": init}
+
+    def _stale(self, ref: TakeReference, start: int) -> TakeReference:
+        """``ref`` with its targets stalled over a window drawn inside this episode
+        (EnvConfig.stale_target_fraction): a length in ``stale_target_s``, a first frame
+        anywhere from the start to the window's end, cut at the episode's end."""
+        if self._humanoid is None:
+            self._humanoid = load_model()
+        shortest, longest = self.config.stale_target_s
+        n = max(int(round(self.np_random.uniform(shortest, longest) * FPS)), 1)
+        first = int(self.np_random.integers(start, self.end + 1))
+        return ref.with_stale_targets(self.layout, self._humanoid, first,
+                                      min(first + n - 1, self.end))
 
     def _observation(self) -> np.ndarray:
         qpos, qvel, xpos, _ = _state([self])

@@ -30,6 +30,7 @@ from ego_pose_ros.geometry import heading, object_yaw
 from ego_pose_ros.humanoid.kinematics import finite_difference_qvel
 from ego_pose_ros.humanoid.layout import JointLayout
 from ego_pose_ros.humanoid.model import load_model
+from ego_pose_ros.humanoid.placement import place_on_cameras
 from ego_pose_ros.kinematic.flow import cached_flow
 from ego_pose_ros.kinematic.infer import (DEFAULT_CHECKPOINT, KinematicEstimator, check_anchor,
                                           take_targets)
@@ -72,6 +73,24 @@ class TakeReference:
         truth``) follow. The visual context and VIO stay those of the recording."""
         return dataclasses.replace(self, kin_qpos=self.gt_qpos.copy(),
                                    kin_joint_vel=layout.joint_velocities(self.gt_qvel).copy())
+
+    def with_stale_targets(self, layout: JointLayout, model: mujoco.MjModel, first: int,
+                           last: int) -> "TakeReference":
+        """The same take with its kinematic targets stalled from frame ``first`` to ``last``
+        (inclusive): each of those frames holds frame ``first``'s pose, placed on its own VIO
+        camera pose (placement.at_camera), with zero hinge velocities; what a regressor that
+        stops following the person gives, once placed on VIO (EnvConfig.stale_target_fraction).
+        The truth, the visual context and VIO stay the recording's."""
+        if not 0 <= first <= last < self.num_frames:
+            raise ValueError(f"a stale window must lie in [0, {self.num_frames - 1}], found "
+                             f"[{first}, {last}]")
+        n = last - first + 1
+        kin_qpos, kin_vel = self.kin_qpos.copy(), self.kin_joint_vel.copy()
+        kin_qpos[first:last + 1] = place_on_cameras(
+            layout, model, np.repeat(self.kin_qpos[first][None], n, axis=0),
+            self.vio_position[first:last + 1], self.vio_quat[first:last + 1])
+        kin_vel[first:last + 1] = 0.0
+        return dataclasses.replace(self, kin_qpos=kin_qpos, kin_joint_vel=kin_vel)
 
     def save(self, path: Path) -> None:
         arrays = {k: getattr(self, k) for k in ("gt_qpos", "gt_qvel", "gt_local_quat", "gt_ee",

@@ -189,6 +189,48 @@ def test_the_smoothness_term_scores_the_hinge_accelerations_and_is_off_by_defaul
         EnvConfig(smooth_weight=1.0)
 
 
+def test_stale_targets_hold_a_pose_on_vio_and_leave_the_rest(refs, layout, model):
+    ref = refs[0]
+    stale = ref.with_stale_targets(layout, model, 40, 70)
+    np.testing.assert_array_equal(stale.kin_qpos[:40], ref.kin_qpos[:40])
+    np.testing.assert_array_equal(stale.kin_qpos[71:], ref.kin_qpos[71:])
+    np.testing.assert_array_equal(stale.gt_qpos, ref.gt_qpos)  # the truth is the recording's
+    held = stale.kin_qpos[40:71]
+    # the hinges are frame 40's; the root goes where VIO puts the head camera
+    np.testing.assert_array_equal(held[:, 7:], np.repeat(ref.kin_qpos[40:41, 7:], 31, axis=0))
+    np.testing.assert_allclose(held[0], ref.kin_qpos[40], atol=1e-9)
+    assert np.linalg.norm(held[-1, :2] - held[0, :2]) > 0.3  # the sample walks on
+    assert np.all(stale.kin_joint_vel[40:71] == 0.0)
+    np.testing.assert_array_equal(stale.kin_joint_vel[71:], ref.kin_joint_vel[71:])
+    with pytest.raises(ValueError, match=r"a stale window must lie in \[0, "):
+        ref.with_stale_targets(layout, model, 70, 40)
+
+
+def test_episodes_stall_their_targets_at_the_configured_share(refs, layout):
+    plain = EgoPoseEnv(refs, layout, "ours")
+    always = EgoPoseEnv(refs, layout, "ours", EnvConfig(stale_target_fraction=1.0,
+                                                        stale_target_s=(0.5, 0.5)))
+    for seed in range(4):
+        plain.reset(seed=seed)
+        always.reset(seed=seed)
+        assert any(plain.ref is r for r in plain.references)  # off: the take as it is
+        assert not any(always.ref is r for r in always.references)
+        original = always.references[[r.take_id for r in always.references]
+                                     .index(always.ref.take_id)]
+        changed = np.flatnonzero(np.any(always.ref.kin_joint_vel != original.kin_joint_vel,
+                                        axis=1) | np.all(always.ref.kin_joint_vel == 0, axis=1))
+        window = changed[(changed >= always.t) & (changed <= always.end)]
+        assert 1 <= len(window) <= 15 and np.all(np.diff(window) == 1)
+        _, _, _, _, info = always.step(np.zeros(layout.num_joints))
+        assert np.isfinite(info["root_error_m"])
+    with pytest.raises(ValueError, match=r"stale_target_fraction must lie in \[0, 1\]"):
+        EnvConfig(stale_target_fraction=1.5)
+    with pytest.raises(ValueError, match="stale_target_s must be"):
+        EnvConfig(stale_target_s=(2.0, 1.0))
+    assert EnvConfig.from_dict({"stale_target_s": [0.5, 1.5]}).stale_target_s == (0.5, 1.5)
+    assert EnvConfig().stale_target_fraction == 0.0  # off unless a run asks for it
+
+
 def test_env_invariants(refs, layout):
     env = EgoPoseEnv(refs, layout, "ours")
     assert env.dt == pytest.approx(1 / 30)

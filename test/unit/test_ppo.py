@@ -263,6 +263,12 @@ def test_the_shipped_configs_nest_the_environment_and_the_optimiser(tmp_path):
     assert margin.env.smooth_weight == 0.0
     assert dataclasses.replace(smooth, env=dataclasses.replace(smooth.env,
                                                                smooth_weight=0.0)) == margin
+    # the stale run is the smooth run with stalled targets in 30 % of its episodes
+    stale = PPOConfig.from_yaml(
+        config / "train_policy_rfc_vio_box_glutes_margin_smooth_stale.yaml")
+    assert (stale.env.stale_target_fraction, stale.env.stale_target_s) == (0.3, (0.5, 2.5))
+    assert dataclasses.replace(stale, env=dataclasses.replace(
+        stale.env, stale_target_fraction=0.0, stale_target_s=(0.5, 2.0))) == smooth
     assert FinetuneConfig.from_yaml(config / "finetune.yaml") == FinetuneConfig()
     # the longer fine-tuning differs from the default in its optimiser's step, batch and
     # stopping rule only
