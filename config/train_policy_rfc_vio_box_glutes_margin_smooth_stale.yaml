@@ -11,6 +11,9 @@
 # half-way (root 12 cm high, pitched 11 deg back, the head camera at VIO's height). The reward
 # still scores the truth, so a stalled window asks the policy to follow VIO and the chair.
 # Everything else is the smooth run's.
+# Measured (README, "The physics policy"; 2026-12-25, 45 min, 6.3 M samples): not kept. On the
+# 41 sit, push and avoid test takes E_root sit 0.201 -> 0.205 (take_0216 0.567 -> 0.600), push
+# 0.336 -> 0.333, avoid 0.185 -> 0.196; the fail-safe ended 7-15 episodes per iteration (1-3).
 # A run continues with --resume (raise max_minutes first: it is the total).
 # Field meanings: ego_pose_ros/dynamics/ppo.py, PPOConfig (env: dynamics/config.py, EnvConfig).
 # Floats need a decimal point.
