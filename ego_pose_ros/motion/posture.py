@@ -14,18 +14,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from ego_pose_ros.geometry import heading
 from ego_pose_ros.humanoid.kinematics import forward_kinematics
 
 ROOT_BODY = "pelvis"
 HEAD_BODY = "head"
-
-
-def _axes(quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 3) each frame's body x (forward) axis and z (up) axis in the world."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, float), -1, 0)
-    forward = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1)
-    return forward, np.stack([2 * (x * z + w * y), 2 * (y * z - w * x),
-                              1 - 2 * (x * x + y * y)], -1)
 
 
 def posture(model: mujoco.MjModel, qpos: np.ndarray) -> dict[str, float]:
@@ -37,13 +30,12 @@ def posture(model: mujoco.MjModel, qpos: np.ndarray) -> dict[str, float]:
     if len(qpos) == 0:
         raise ValueError("posture needs at least one frame, found none")
     poses = forward_kinematics(model, qpos)
-    root, head = model.body(ROOT_BODY).id, model.body(HEAD_BODY).id
-    fwd_root, _ = _axes(poses.body_quat[:, root])
-    fwd_head, _ = _axes(poses.body_quat[:, head])
-    pitch = np.degrees(np.arcsin(np.clip(-fwd_root[:, 2], -1.0, 1.0)))
-    yaw = (np.arctan2(fwd_head[:, 1], fwd_head[:, 0])
-           - np.arctan2(fwd_root[:, 1], fwd_root[:, 0]))
-    yaw = np.degrees(np.angle(np.exp(1j * yaw)))
+    root = poses.body_quat[:, model.body(ROOT_BODY).id]
+    head = poses.body_quat[:, model.body(HEAD_BODY).id]
+    w, x, y, z = root.T
+    # the pelvis's x axis below the horizontal: minus its world z component, 2 (xz - wy)
+    pitch = np.degrees(np.arcsin(np.clip(-2 * (x * z - w * y), -1.0, 1.0)))
+    yaw = np.degrees(np.angle(np.exp(1j * (heading(head) - heading(root)))))
     return {"pelvis_pitch_deg": float(pitch.mean()), "head_pelvis_yaw_deg": float(yaw.mean())}
 
 
