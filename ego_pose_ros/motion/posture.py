@@ -5,8 +5,8 @@ Both are fixed per subject more than per motion (the capture's marker placement 
 fit), and a head-mounted camera sees neither directly: a pelvis pitched forward with the spine
 bent back by as much puts the head camera where it would be anyway. A regressor trained on a
 few subjects predicts their mean; on another subject the difference shows in the root's
-orientation, which E_root weighs by the root's distance from the origin (README, "Cross-subject
-generalisation"). ``ego_pose inspect-motion`` reports both for each clip and each subject.
+orientation, which E_root weighs by the root's distance from the origin (README, "The synthetic
+egocentric benchmark"). ``ego_pose inspect-motion`` reports both for each clip and each subject.
 """
 
 from __future__ import annotations
